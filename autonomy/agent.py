@@ -44,6 +44,15 @@ MAP_CHANNEL = "map"
 LATERAL_ACCEL_MAX = 0.4
 #: Other robots closer than this ahead are avoided, metres.
 AVOID_RANGE = 2.0
+#: Ground cost reported with an obstacle within half a metre of the body: the follower
+#: then trots at 1 / this of its top speed past it.
+OBSTACLE_NEAR_COST = 2.5
+#: A robot held back by another this long plans a detour round it (s).
+MOVER_DETOUR_AFTER_S = 3.0
+#: Radius kept clear round the other robot on a detour (m): body half-length + margin.
+MOVER_KEEP_OUT_M = 1.1
+#: How long a detour path is followed before ordinary avoidance resumes (s).
+MOVER_DETOUR_S = 12.0
 IMAGE_CHANNEL = "image"
 RESULT_CHANNEL = "result"
 
@@ -367,6 +376,11 @@ class RobotAgent:
         self._path_t = -math.inf
         self._dead = False
         self._movers: np.ndarray | None = None
+        self._held_since: float | None = None
+        self._detour_until = -math.inf
+        self._keep_out: np.ndarray | None = None
+        #: Detours planned round other robots (for logs and tests).
+        self.detours = 0
 
     # ------------------------------------------------------------------ helpers
 
@@ -582,7 +596,8 @@ class RobotAgent:
             self.path_cost.invalidate()
             stale = True
         if stale or self.follower.path is None:
-            path = self.path_cost.plan(xy, np.asarray(goal, float))
+            keep = self._keep_out if obs.now < self._detour_until else None
+            path = self.path_cost.plan(xy, np.asarray(goal, float), keep_out=keep)
             self._path_t = obs.now
             if path is None:
                 return Command(), "blocked"
@@ -598,7 +613,13 @@ class RobotAgent:
         if c.status == "reached":
             return Command(), "arrived"
         vx, wz = c.vx, c.wz
-        vx, wz = self._avoid_movers(obs, vx, wz)
+        vx, wz, held_by = self._avoid_movers(obs, vx, wz)
+        if held_by is None:
+            self._held_since = None
+        elif self._held_since is None:
+            self._held_since = obs.now
+        elif obs.now - self._held_since >= MOVER_DETOUR_AFTER_S:
+            self._detour(obs, xy, goal, held_by)
         # Slow down in turns: the lateral acceleration v·ω is what rolls a trotting robot
         # over at speed (Spot fell turning at 1.5 m/s), so it is capped.
         if abs(vx * wz) > LATERAL_ACCEL_MAX:
@@ -609,13 +630,21 @@ class RobotAgent:
         """Traversal cost of the ground under and just ahead of the robot (1 = flat, smooth).
 
         The follower slows down in proportion: slopes, steps and rough ground are where a
-        trotting robot at full speed loses its footing.
+        trotting robot at full speed loses its footing. An obstacle (a rock) beside or just
+        ahead of the body counts as rough ground too: passing one at full trot, a swinging
+        foot lands on it (Spot fell passing a 0.47 m rock 0.4 m off its path).
         """
-        ahead = xy + 0.8 * np.array([math.cos(yaw), math.sin(yaw)])
-        probe = np.array([xy, ahead, xy + 0.4 * (ahead - xy) / 0.8 * 2.0 / 2.0])
+        f = np.array([math.cos(yaw), math.sin(yaw)])
+        left = np.array([-f[1], f[0]])
+        probe = xy + np.array([0.0 * f, 0.4 * f, 0.8 * f])
         c = self.own.sample(self.own.cost, probe)
         c = c[np.isfinite(c)]
-        return float(c.max()) if len(c) else 1.0
+        cost = float(c.max()) if len(c) else 1.0
+        near = xy + np.array([0.5 * f + 0.45 * left, 0.5 * f - 0.45 * left, 0.9 * f,
+                              0.45 * left, -0.45 * left])
+        if _obstacle_at(self.own, near).any():
+            cost = max(cost, OBSTACLE_NEAR_COST)
+        return cost
 
     def _obstacle_ahead(self, xy: np.ndarray, ahead_m: float = 3.0) -> bool:
         """Whether the next ``ahead_m`` of the path cross an obstacle on the merged map."""
@@ -637,29 +666,65 @@ class RobotAgent:
         probe = np.concatenate([pts + np.array(o) for o in offs])
         # The own map first: it has this second's scans, the merged view may lag.
         for gmap in (self.own, self.share.merged):
-            if np.any(gmap.sample(gmap.obstacle.astype(float), probe) > 0.5):
+            if _obstacle_at(gmap, probe).any():
                 return True
         return False
 
-    def _avoid_movers(self, obs: Observation, vx: float, wz: float) -> tuple[float, float]:
+    def _avoid_movers(self, obs: Observation, vx: float, wz: float
+                      ) -> tuple[float, float, np.ndarray | None]:
         """Local avoidance of other robots seen by the lidar (the map leaves them out).
 
         Something moving within ``AVOID_RANGE`` ahead slows the robot in proportion to the
         gap and turns it to its right; two robots meeting head-on both keep right and pass.
+        On a detour (planned around the robot in the way) only a hard stop remains, so the
+        two do not hold each other again.
+
+        Returns:
+            (vx, wz, position of the robot holding this one back, or None).
         """
         m = self._movers
         if m is None or len(m) == 0 or vx <= 0:
-            return vx, wz
+            return vx, wz, None
         rel = m - np.array([obs.x, obs.y])
         dist = np.hypot(rel[:, 0], rel[:, 1])
         bearing = wrap_angle(np.arctan2(rel[:, 1], rel[:, 0]) - obs.yaw)
         ahead = (dist < AVOID_RANGE) & (np.abs(bearing) < np.radians(55))
         if not ahead.any():
-            return vx, wz
-        gap = float(dist[ahead].min())
+            return vx, wz, None
+        k = int(np.flatnonzero(ahead)[np.argmin(dist[ahead])])
+        gap = float(dist[k])
+        if obs.now < self._detour_until:
+            if gap > 0.9:
+                return vx, wz, None
+            return 0.0, wz, m[k]
         vx = min(vx, max(0.0, 0.5 * (gap - 0.9)))
-        wz = wz - 0.5  # keep right
-        return vx, max(-self.config.top_yaw_rate, wz)
+        wz = max(-self.config.top_yaw_rate, wz - 0.5)  # keep right
+        return vx, wz, (m[k] if vx < 0.1 else None)
+
+    def _detour(self, obs: Observation, xy: np.ndarray, goal: tuple[float, float],
+                other: np.ndarray) -> None:
+        """Plan around a robot that has held this one back for a while.
+
+        Two robots that each wait for the other to pass (one working at a rock in the
+        other's way, or both heading through one gap) would otherwise wait for ever: the
+        map leaves robots out, so the path runs through the other. The detour keeps a disc
+        around it out of this one query; if there is no way around, the blocked-robot
+        logic (give-up after no progress) takes over.
+        """
+        self._held_since = None
+        keep = np.array([[float(other[0]), float(other[1]), MOVER_KEEP_OUT_M]])
+        if math.hypot(goal[0] - other[0], goal[1] - other[1]) < MOVER_KEEP_OUT_M:
+            return  # the goal is where the other robot stands: nothing to go round
+        path = self.path_cost.plan(xy, np.asarray(goal, float), keep_out=keep)
+        self.detours += 1
+        if path is None:
+            return
+        self.follower.update_path(path)
+        self._path_t = obs.now
+        self._keep_out = keep
+        self._detour_until = obs.now + MOVER_DETOUR_S
+        self._event(obs.now, "detour", f"{self.id} detours round a robot at "
+                    f"({other[0]:.1f}, {other[1]:.1f})")
 
     def face(self, obs: Observation, point: tuple[float, float]) -> tuple[Command, bool]:
         """Turn in place toward ``point``; True once facing it."""
@@ -675,6 +740,15 @@ class RobotAgent:
         """A new instrument request."""
         self._req += 1
         return Request(self._req, kind, target)
+
+
+def _obstacle_at(gmap: GridMap, xy: np.ndarray) -> np.ndarray:
+    """Whether each point lies on an observed obstacle cell of ``gmap``.
+
+    Samples the cost layer (inf on obstacles, NaN where unseen) at the points only, instead
+    of building the whole-grid ``obstacle`` mask for a handful of probes.
+    """
+    return np.isposinf(gmap.sample(gmap.cost, xy))
 
 
 # ---------------------------------------------------------------------- behaviours

@@ -11,7 +11,11 @@
    current utility beats the winner's claim (so after a partition the lower utility yields,
    whichever claim was written later), otherwise it stops (paper §2.4);
 4. re-opens other robots' claims whose lease expired (robot loss, §2.5) and refreshes its
-   own lease (with its current utility, so contests compare fresh values);
+   own leases (with its current utility, so contests compare fresh values); a task whose
+   silent owner's lease ran out is *taken over*: every robot able to do it claims it as a
+   reservation with its utility, the join keeps the highest, and the winner does it next
+   (after the task it is executing), so a lost robot's work is owned again within one
+   planning period of the lease — not only once some planner happens to pick it;
 5. plans every ``plan_period_s`` (Algorithm 1), claims the first task, gives up a task it
    switched away from, and broadcasts its plan utilities (bids);
 6. pushes its own writes at once (urgent class) and sends a digest every ``sync_period_s``.
@@ -96,6 +100,9 @@ class NodeConfig:
     bid_max_age_s: float = 60.0
     recharge_below: float = 0.3
     delta_chunk: int = 200
+    #: Reservations (taken-over tasks of silent robots) a node holds at once; more would
+    #: hoard work one robot cannot reach soon.
+    max_reserved: int = 1
 
 
 @dataclass(slots=True)
@@ -165,6 +172,11 @@ class TaskNode:
         #: Application payloads received: (sender, channel, bytes); the owner drains it.
         self.app_inbox: list[tuple[str, str, bytes]] = []
         self._stranded = False
+        #: Tasks re-opened here because their owner fell silent, awaiting takeover.
+        self._orphans: set[str] = set()
+        #: Taken-over tasks this robot owns and will do after its current one.
+        self._reserved: list[str] = []
+        self.takeovers = 0
 
     # ------------------------------------------------------------------ public API
     def current_task(self) -> Task | None:
@@ -238,11 +250,12 @@ class TaskNode:
         cur = self.current_task()
         if cur is not None and cur.stage != Stage.LIVE:
             self._drop_current()
-        self.db.expire_leases(now)
+        self._expire(now)
         if self.planner is not None:
             self._maybe_recharge(state)
             self._refresh(now)
             if now >= self._next_plan or self._current is None:
+                self._take_over(now)
                 self._replan(now)
         self._push(now)
         cur = self.current_task()
@@ -324,6 +337,7 @@ class TaskNode:
                 self._drop_current()
 
     def _refresh(self, now: float) -> None:
+        self._reserved = [tid for tid in self._reserved if self._still_reserved(tid, now)]
         t = self.current_task()
         if t is None or t.stage != Stage.LIVE or t.owner != self.robot_id:
             return
@@ -333,6 +347,64 @@ class TaskNode:
         # like with like; claim() re-opens + re-claims if the utility changed.
         if not self.db.claim(t.id, self._utility_now(t), now, self.cfg.lease_s):
             self._drop_current()
+
+    def _still_reserved(self, tid: str, now: float) -> bool:
+        """Keep a reservation's lease alive; False once it is no longer ours to do."""
+        t = self.db.get(tid)
+        if t is None or t.stage != Stage.LIVE or t.owner != self.robot_id or tid == self._current:
+            return False
+        if t.lease - now <= self.cfg.lease_s - self.cfg.refresh_s:
+            # The claim keeps the utility it won with: re-claiming at the (changing) current
+            # utility would re-open it and let the contest start over every refresh.
+            self.db.refresh(tid, now, self.cfg.lease_s)
+        return True
+
+    # ------------------------------------------------------------------ robot loss
+    def _expire(self, now: float) -> None:
+        """Re-open claims of silent owners (lease ran out) and mark them for takeover.
+
+        A silent robot's own recharge task is cancelled instead: nobody else can do it, and
+        the robot, if it is alive and merely cut off, creates a new one when it needs it.
+        """
+        for tid in self.db.expire_leases(now):
+            t = self.db.get(tid)
+            if t is None:
+                continue
+            who = t.params.get("robot") if isinstance(t.params, dict) else None
+            if t.kind == "recharge" and who not in (None, self.robot_id):
+                self.db.cancel(tid)
+            else:
+                self._orphans.add(tid)
+
+    def _take_over(self, now: float) -> None:
+        """Claim orphaned tasks as reservations (paper §2.5: a lost robot's tasks move on).
+
+        Every robot that can do an orphan claims it with its own utility; the merge keeps
+        the highest claim, and the others drop theirs when they see it (lost claims). A
+        robot with a full reservation list leaves further orphans to the planners.
+        """
+        if not self._orphans:
+            return
+        for tid in sorted(self._orphans):
+            t = self.db.get(tid)
+            if t is None or t.stage != Stage.LIVE or (t.owner and t.owner != self.robot_id
+                                                       and t.lease > now):
+                self._orphans.discard(tid)  # ended, or someone already took it over
+                continue
+            if tid == self._current or tid in self._reserved:
+                self._orphans.discard(tid)
+                continue
+            if len(self._reserved) >= self.cfg.max_reserved:
+                return
+            u = self._utility_now(t)
+            if not math.isfinite(u):
+                self._orphans.discard(tid)  # we cannot do it (kind, reach): others may
+                continue
+            if self.db.claim(tid, u, now, self.cfg.lease_s):
+                self._reserved.append(tid)
+                self.takeovers += 1
+                log.info("%s: takes over %s (utility %.1f)", self.robot_id, tid, u)
+            self._orphans.discard(tid)
 
     def _maybe_recharge(self, state: RobotState) -> None:
         if "recharge" not in self.profile.type_utility:
@@ -365,7 +437,7 @@ class TaskNode:
         self._next_plan = now + self.cfg.plan_period_s
         locked = self._locked and self._current is not None
         ctx = PlanContext(self.db, self.profile, self._state, now, self.consumption.per_m,
-                          self.others_max(now), self._current, locked)
+                          self.others_max(now), self._current, locked, tuple(self._reserved))
         self._plan = self.planner.plan(ctx)
         first = self._plan.first()
         # Nothing feasible although work is left: the battery reserve rules every task out,
@@ -374,7 +446,11 @@ class TaskNode:
         if first is not None and first.task_id != self._current:
             if self._current is not None:
                 self.give_up(self._current)
-            if self.db.claim(first.task_id, first.utility, now, self.cfg.lease_s):
+            if first.task_id in self._reserved:
+                self._reserved.remove(first.task_id)  # keeps the claim it won the takeover with
+                self._current = first.task_id
+                self._locked = False
+            elif self.db.claim(first.task_id, first.utility, now, self.cfg.lease_s):
                 self._current = first.task_id
                 self._locked = False
             elif not self.planner.respects_claims:

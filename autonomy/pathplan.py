@@ -262,6 +262,24 @@ def smooth_path(path: np.ndarray, cost: np.ndarray, spec: GridSpec, slack: float
     return np.array(out)
 
 
+def _with_keep_out(cost: np.ndarray, spec: GridSpec, discs: np.ndarray) -> np.ndarray:
+    """A copy of ``cost`` with every cell centre inside one of ``discs`` refused."""
+    out = cost.copy()
+    r = spec.resolution
+    ny, nx = spec.shape
+    for x, y, rad in discs:
+        (iy0, iy1), (ix0, ix1) = spec.cell_of(np.array([[x - rad, y - rad], [x + rad, y + rad]]))
+        iy0, ix0 = max(int(iy0), 0), max(int(ix0), 0)
+        iy1, ix1 = min(int(iy1) + 1, ny), min(int(ix1) + 1, nx)
+        if iy0 >= iy1 or ix0 >= ix1:
+            continue
+        cy = spec.origin[1] + (np.arange(iy0, iy1) + 0.5) * r
+        cx = spec.origin[0] + (np.arange(ix0, ix1) + 0.5) * r
+        inside = (cy[:, None] - y) ** 2 + (cx[None, :] - x) ** 2 <= rad * rad
+        out[iy0:iy1, ix0:ix1][inside] = np.inf
+    return out
+
+
 def _sample(cost: np.ndarray, spec: GridSpec, xy: np.ndarray) -> np.ndarray:
     iy, ix = spec.cell_of(xy)
     ok = spec.contains_cell(iy, ix)
@@ -348,14 +366,23 @@ class GridPathCost:
         tol = max(self.config.goal_tolerance, 0.0)
         return f.lookup(goals, tol)
 
-    def plan(self, start_xy: np.ndarray, goal_xy: np.ndarray) -> np.ndarray | None:
+    def plan(self, start_xy: np.ndarray, goal_xy: np.ndarray,
+             keep_out: np.ndarray | None = None) -> np.ndarray | None:
         """A smoothed path (N, 2) from start to goal on the map's own grid, or None.
 
         Plans in a window around start and goal first (cheap); if no path lies inside it,
         on the whole grid.
+
+        Args:
+            start_xy: Start (2,).
+            goal_xy: Goal (2,).
+            keep_out: Optional discs (K, 3) of ``x, y, radius`` the path must avoid for
+                this query only (another robot standing in the way); not in the map.
         """
         cost = self.fine_cost
         spec = self.gmap.spec
+        if keep_out is not None and len(keep_out):
+            cost = _with_keep_out(cost, spec, np.asarray(keep_out, dtype=np.float64).reshape(-1, 3))
         start = np.asarray(start_xy, dtype=np.float64).reshape(2)
         goal = np.asarray(goal_xy, dtype=np.float64).reshape(2)
         m = self.config.window_margin

@@ -97,6 +97,8 @@ class PlanContext:
         others_max: Per replica slot, the max fresh bid of the other robots (-inf: none).
         current: Id of the task being pursued, if any.
         locked: True if the robot is executing ``current`` (it must stay first).
+        reserved: Tasks this robot took over from a silent robot: they come next, before
+            any other task (after ``current`` while it is being executed).
     """
 
     db: TaskDB
@@ -107,6 +109,7 @@ class PlanContext:
     others_max: np.ndarray | None = None
     current: str | None = None
     locked: bool = False
+    reserved: tuple[str, ...] = ()
 
 
 class Planner(Protocol):
@@ -215,6 +218,11 @@ def select_plan(ctx: PlanContext, c: _Cands, depth: int, path: PathCostProvider,
     if ctx.current is not None and ctx.current in db:
         hit = np.flatnonzero(c.slot == db.slot(ctx.current))
         cur_i = int(hit[0]) if len(hit) else -1
+    res_i = np.flatnonzero(np.isin(c.slot, [db.slot(r) for r in ctx.reserved if r in db]))
+    # A reservation (a task taken over from a lost robot) is the next step after the
+    # current task — not instead of it, so a partition that makes two robots take over each
+    # other's work does not make both abandon their own — and the first step when idle.
+    res_depth = 1 if cur_i >= 0 else 0
     for d in range(depth):
         bonus = np.zeros(m)
         if d == 0 and cur_i >= 0:
@@ -234,13 +242,22 @@ def select_plan(ctx: PlanContext, c: _Cands, depth: int, path: PathCostProvider,
                 return o + bonus[idx]
             return _utility(prof, c, idx, plen, s, per_m) - c.ref[idx] + bonus[idx]
 
-        if exhaustive:
-            o = exact(idx_all)
-            best_k = int(np.argmax(o))  # first max = lowest slot among ties
-            best_i, best_o = int(idx_all[best_k]), float(o[best_k])
-        else:
-            best_i, best_o = _branch_and_bound(idx_all, exact, _bound(prof, c, idx_all, s,
-                                                                      per_m, score, bonus))
+        def best_of(idx: np.ndarray, exact=exact, s: EstState = s,
+                    bonus: np.ndarray = bonus) -> tuple[int, float]:
+            if exhaustive:
+                o = exact(idx)
+                k = int(np.argmax(o))  # first max = lowest slot among ties
+                return int(idx[k]), float(o[k])
+            return _branch_and_bound(idx, exact, _bound(prof, c, idx, s, per_m, score, bonus))
+
+        best_i, best_o = -1, NEG
+        pick = res_i[alive[res_i]] if d == res_depth else res_i[:0]
+        if len(pick):
+            # Reservations come first when feasible (an infeasible one, e.g. out of battery
+            # reach, leaves the step to the free choice below).
+            best_i, best_o = best_of(pick)
+        if not math.isfinite(best_o):
+            best_i, best_o = best_of(idx_all)
         if not math.isfinite(best_o):
             break
         plen = float(path.distances((s.x, s.y), c.pos[best_i: best_i + 1])[0])

@@ -250,13 +250,13 @@ def cmd_compare(args: argparse.Namespace) -> int:
     _write_json(out / "compare.json", report)
     rows = []
     for p, d in report["planners"].items():
-        def g(key, d=d):
+        def g(key, d=d, fmt=".0f"):
             v = d[key]["median"]
-            return "-" if v is None else f"{v:.0f}"
-        rows.append([p, g("t99_s"), g("t95_s"), g("duplicated_work_s"), g("ground_samples"),
-                     g("rocks_analysed"), f"{d['t99_s']['reached']}/{len(d['runs'])}"])
-    print(format_table(rows, ["planner", "t99 s", "t95 s", "dup work s", "ground samples",
-                              "rocks analysed", "reached 99 %"]))
+            return "-" if v is None else f"{v:{fmt}}"
+        rows.append([p, g("t99_s"), g("t95_s"), g("duplicated_work_s"), g("explorer_overlap", fmt=".2f"),
+                     g("ground_samples"), g("rocks_analysed"), f"{d['t99_s']['reached']}/{len(d['runs'])}"])
+    print(format_table(rows, ["planner", "t99 s", "t95 s", "dup work s", "explorer overlap",
+                              "ground samples", "rocks analysed", "reached 99 %"]))
     print(f"ratios of median t99: {ratios}\nwrote {out / 'compare.json'}")
     return 0
 

@@ -227,6 +227,8 @@ class Mission:
         self.spec = spec
         self.arena_mask = spec.polygon_mask(self.arena)
         self.first_seen = np.full(spec.shape, -1, np.int8)
+        #: Explorer overlap when coverage first reached 99 % (None until then).
+        self.overlap_at_t99: float | None = None
         self.coverage_curve: list[tuple[float, float]] = [(0.0, 0.0)]
         self._heals_seen: set[float] = set()
         self._events_logged = 0
@@ -646,6 +648,19 @@ class Mission:
                 self.mc.create_task("rock_analysis", c.position, {"size": c.size, "candidate": c.task_id},
                                     self.scn.task_times.xrf_measure_s)
 
+    def _explorer_overlap(self) -> float | None:
+        """Share of the arena the explorers observed that more than one of them observed.
+
+        The paper credits look-ahead and communicated utilities for robots exploring separate
+        areas; this is the figure that shows whether they do (0: no cell seen twice).
+        """
+        seen = [r.agent.own.observed & self.arena_mask for r in self.rt if r.agent.config.explorer]
+        if len(seen) < 2:
+            return None
+        count = np.sum(seen, axis=0)
+        union = int((count >= 1).sum())
+        return round(float((count >= 2).sum()) / union, 4) if union else None
+
     def _replicas(self) -> dict[str, list]:
         reps = {r.name: list(r.agent.node.db.tasks) for r in self.rt if r.alive}
         reps[MC] = list(self.mc.db.tasks)
@@ -660,6 +675,8 @@ class Mission:
             self.first_seen[new] = i
         cov = coverage_fraction(masks, self.arena, self.spec)
         self.coverage_curve.append((round(t, 2), round(float(cov), 5)))
+        if self.overlap_at_t99 is None and cov >= 0.99:
+            self.overlap_at_t99 = self._explorer_overlap()
         self._metrics_bookkeeping()
         self.checker.record_snapshot(t, self._replicas())
         for t_end in self.faults.link_heal_times + [e for _, e in self.blackouts]:
@@ -892,6 +909,9 @@ class Mission:
                 "t99_over_sweep_bound": (round(time_to_fraction(curve, 0.99) / bound, 2)
                                          if time_to_fraction(curve, 0.99) else None),
                 "mapping_range_m": scn.mapping.range_m,
+                # At 99 % coverage (at the end if never reached): seen by ≥ 2 explorers.
+                "explorer_overlap": (self.overlap_at_t99 if self.overlap_at_t99 is not None
+                                     else self._explorer_overlap()),
             },
             "robots": robots,
             "tasks": {

@@ -47,6 +47,53 @@ def test_dead_robot_task_taken_over_within_lease_plus_period() -> None:
     assert took is not None and 20.0 < took <= 20.0 + node.lease_s + node.plan_period_s + 0.5
 
 
+def test_busy_robots_take_over_a_dead_robots_claim_without_dropping_their_own() -> None:
+    # b and c are each working a long task when a dies holding the claim of t2: the
+    # takeover must give t2 an owner within lease + one planning period even though no
+    # planner is idle, hand it to the robot with the higher utility (b, nearer), and leave
+    # both busy robots on their own work until it ends.
+    node = NodeConfig(lease_s=10.0, plan_period_s=1.0)
+    cfg = HarnessConfig(
+        robots=[RobotSpec("a", 1.0, EXP, (0.0, 0.0)), RobotSpec("b", 1.0, EXP, (-10.0, 0.0)),
+                RobotSpec("c", 1.0, EXP, (-30.0, 0.0))],
+        tasks=[TaskSpec("exploration", -10.0, 1.0, duration=120.0),   # b's own
+               TaskSpec("exploration", -30.0, 1.0, duration=120.0),   # c's own
+               TaskSpec("exploration", 1.0, 0.0, duration=60.0)],     # a's, then orphaned
+        faults=[Fault("a", 20.0, "die")], node=node, max_time_s=600.0)
+    h = Harness(cfg)
+    owned_at = None
+    while h.now < 600 and not h.mission_done():
+        h.step()
+        if h.now > 20.0 and owned_at is None:
+            views = [h.bots[r].node.db.get("mc:3") for r in ("b", "c")]
+            if all(v is not None and v.owner == "b" for v in views):
+                owned_at = h.now
+        if 5.0 < h.now < 100.0:
+            assert h.bots["b"].node.current_task().id == "mc:1"  # never drops its own task
+            assert h.bots["c"].node.current_task().id == "mc:2"
+    assert owned_at is not None and owned_at <= 20.0 + node.lease_s + node.plan_period_s + 1.0
+    assert h.completed_at["mc:3"][0] == "b"
+    assert h.completed_at["mc:1"][1] < h.completed_at["mc:3"][1]  # own task first, then a's
+    assert h.bots["b"].node.takeovers == 1
+
+
+def test_a_silent_robots_own_recharge_task_is_cancelled_not_left_open() -> None:
+    # Nobody else can do a's recharge: when a falls silent the others cancel it (a, if
+    # alive, would create a new one), so no claim of the dead robot stays pending.
+    node = NodeConfig(lease_s=10.0, plan_period_s=1.0)
+    cfg = HarnessConfig(
+        robots=[RobotSpec("a", 1.0, {"exploration": 10.0, "recharge": 50.0}, (30.0, 0.0)),
+                RobotSpec("b", 1.0, {"exploration": 10.0, "recharge": 0.0}, (5.0, 0.0))],
+        tasks=[TaskSpec("recharge", 0.0, 0.0, duration=1.0, params={"robot": "a"}),
+               TaskSpec("exploration", 5.0, 5.0, duration=200.0)],
+        faults=[Fault("a", 5.0, "die")], node=node, max_time_s=120.0)
+    h = Harness(cfg)
+    while h.now < 40.0:
+        h.step()
+    assert h.bots["a"].node.db.get("mc:1").owner == "a"  # a had claimed it before dying
+    assert h.bots["b"].node.db.get("mc:1").stage == Stage.CANCELLED
+
+
 def test_health_drop_hands_tasks_to_healthy_robot() -> None:
     cfg = HarnessConfig(
         robots=[RobotSpec("a", 1.0, EXP, (0.0, 0.0)), RobotSpec("b", 1.0, EXP, (0.0, 3.0))],

@@ -128,6 +128,22 @@ def test_inflation_keeps_paths_off_obstacles() -> None:
     assert np.hypot(dx, dy).min() >= 0.4 - 0.15  # inflation, less half a cell of sampling
 
 
+def test_keep_out_disc_is_avoided_for_one_query_only() -> None:
+    # Another robot standing on the straight line: the detour query goes round it, the
+    # next ordinary query (the map has no robots in it) goes straight again.
+    gmap = _map(np.ones((50, 50), np.float32))
+    provider = GridPathCost(gmap, PlanConfig(inflate_radius=0.0))
+    disc = np.array([[5.0, 5.0, 1.1]])
+    path = provider.plan([1.0, 5.0], [9.0, 5.0], keep_out=disc)
+    assert path is not None
+    dense = np.concatenate([np.linspace(a, b, 30) for a, b in zip(path[:-1], path[1:], strict=True)])
+    assert np.hypot(dense[:, 0] - 5.0, dense[:, 1] - 5.0).min() >= 1.1 - 0.2
+    straight = provider.plan([1.0, 5.0], [9.0, 5.0])
+    assert np.abs(straight[:, 1] - 5.0).max() < 0.2
+    # A disc over the goal leaves no way: None, not a path into the other robot.
+    assert provider.plan([1.0, 5.0], [9.0, 5.0], keep_out=np.array([[9.0, 5.0, 1.0]])) is None
+
+
 def test_provider_serves_many_goals_from_one_field() -> None:
     rng = np.random.default_rng(0)
     cost = rng.uniform(1.0, 1.5, (100, 100)).astype(np.float32)
