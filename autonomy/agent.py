@@ -47,6 +47,10 @@ AVOID_RANGE = 2.0
 #: Ground cost reported with an obstacle within half a metre of the body: the follower
 #: then trots at 1 / this of its top speed past it.
 OBSTACLE_NEAR_COST = 2.5
+#: Within this of its goal a robot no longer steers away from obstacles: goals next to
+#: rocks (the Husky's arm stand-off, about 1 m from a rock's centre) must be reachable, and
+#: the follower is slow there anyway.
+OBSTACLE_FAN_OFF_WITHIN_M = 1.5
 #: A robot held back by another this long plans a detour round it (s).
 MOVER_DETOUR_AFTER_S = 3.0
 #: Radius kept clear round the other robot on a detour (m): body half-length + margin.
@@ -377,6 +381,7 @@ class RobotAgent:
         self._dead = False
         self._movers: np.ndarray | None = None
         self._held_since: float | None = None
+        self._discs: dict[tuple[int, float], np.ndarray] = {}
         self._detour_until = -math.inf
         self._keep_out: np.ndarray | None = None
         #: Detours planned round other robots (for logs and tests).
@@ -404,18 +409,25 @@ class RobotAgent:
         return False
 
     def _unknown_near(self, xy: tuple[float, float], radius: float) -> int:
+        """Unobserved arena cells of the merged map within ``radius`` of ``xy``."""
         spec = self.own.spec
         r = int(math.ceil(radius / spec.resolution))
+        disc = self._discs.get((r, radius))
+        if disc is None:
+            # One disc mask per radius: this runs for every live exploration task every
+            # frontier cycle, and building the mask each time cost more than the count.
+            yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
+            disc = self._discs[(r, radius)] = np.hypot(yy, xx) * spec.resolution <= radius
         iy, ix = spec.cell_of(np.array([[xy[0], xy[1]]]))
         iy, ix = int(iy[0]), int(ix[0])
         ny, nx = spec.shape
         y0, y1, x0, x1 = max(iy - r, 0), min(iy + r + 1, ny), max(ix - r, 0), min(ix + r + 1, nx)
         if y0 >= y1 or x0 >= x1:
             return 0
-        yy, xx = np.mgrid[y0:y1, x0:x1]
-        disc = np.hypot(yy - iy, xx - ix) * spec.resolution <= radius
-        window = (~self.share.merged.observed[y0:y1, x0:x1]) & self.arena_mask[y0:y1, x0:x1]
-        return int((window & disc).sum())
+        # Slice the hit counts, not the whole-grid ``observed`` property (a full mask per call).
+        window = (self.share.merged.count[y0:y1, x0:x1] == 0) & self.arena_mask[y0:y1, x0:x1]
+        d = disc[y0 - (iy - r): y1 - (iy - r), x0 - (ix - r): x1 - (ix - r)]
+        return int((window & d).sum())
 
     # ------------------------------------------------------------------ perception → tasks
 
@@ -613,6 +625,8 @@ class RobotAgent:
         if c.status == "reached":
             return Command(), "arrived"
         vx, wz = c.vx, c.wz
+        if math.hypot(goal[0] - obs.x, goal[1] - obs.y) > OBSTACLE_FAN_OFF_WITHIN_M:
+            vx, wz = self._avoid_obstacles(obs, xy, vx, wz)
         vx, wz, held_by = self._avoid_movers(obs, vx, wz)
         if held_by is None:
             self._held_since = None
@@ -669,6 +683,34 @@ class RobotAgent:
             if _obstacle_at(gmap, probe).any():
                 return True
         return False
+
+    def _avoid_obstacles(self, obs: Observation, xy: np.ndarray, vx: float, wz: float
+                         ) -> tuple[float, float]:
+        """Steer away from a mapped obstacle that came close to the body.
+
+        The path keeps its inflation margin from rocks, but a trotting robot drifts off it
+        in turns by a few decimetres (Spot, passing a 0.5 m tall rock 0.64 m off its path,
+        drifted onto it and fell). An obstacle inside the probe fan ahead turns the robot
+        away from it and slows it; one straight ahead and close stops it, turning toward
+        the freer side, so the next path query (the follower re-plans) takes it round.
+        """
+        if vx <= 0:
+            return vx, wz
+        ang = _OBSTACLE_FAN_ANGLES + obs.yaw
+        pts = xy + np.column_stack([np.cos(ang), np.sin(ang)]) * _OBSTACLE_FAN_RANGES[:, None]
+        hit = _obstacle_at(self.own, pts)
+        if not hit.any():
+            return vx, wz
+        rel = _OBSTACLE_FAN_ANGLES[hit]
+        # Turn away from the side with the obstacle(s); weighted to the nearest bearings.
+        push = float(np.sum(-np.sign(rel) * np.cos(rel)))
+        if np.any((np.abs(rel) < np.radians(25)) & (_OBSTACLE_FAN_RANGES[hit] <= 0.5)):
+            left = int(hit[_OBSTACLE_FAN_ANGLES > 0].sum())
+            right = int(hit[_OBSTACLE_FAN_ANGLES < 0].sum())
+            turn = -1.0 if left > right else 1.0
+            return 0.0, turn * 0.5 * self.config.top_yaw_rate
+        wz = float(np.clip(wz + 0.35 * push, -self.config.top_yaw_rate, self.config.top_yaw_rate))
+        return min(vx, 0.35), wz
 
     def _avoid_movers(self, obs: Observation, vx: float, wz: float
                       ) -> tuple[float, float, np.ndarray | None]:
@@ -740,6 +782,12 @@ class RobotAgent:
         """A new instrument request."""
         self._req += 1
         return Request(self._req, kind, target)
+
+
+#: The probe fan of :meth:`RobotAgent._avoid_obstacles`: bearings (rad, 0 = ahead) and
+#: distances (m) from the base centre; the body's half-length is about 0.5 m.
+_OBSTACLE_FAN_ANGLES = np.radians(np.tile([-70.0, -40.0, -15.0, 0.0, 15.0, 40.0, 70.0], 2))
+_OBSTACLE_FAN_RANGES = np.repeat([0.5, 0.75], 7)
 
 
 def _obstacle_at(gmap: GridMap, xy: np.ndarray) -> np.ndarray:

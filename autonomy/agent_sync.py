@@ -254,8 +254,8 @@ class TaskNode:
         if self.planner is not None:
             self._maybe_recharge(state)
             self._refresh(now)
+            self._take_over(now)  # every tick: a lost robot's work is owned again at once
             if now >= self._next_plan or self._current is None:
-                self._take_over(now)
                 self._replan(now)
         self._push(now)
         cur = self.current_task()

@@ -107,6 +107,23 @@ class InvariantChecker:
             self.converged_at = t
         elif not equal:
             self.converged_at = None
+        self._check_dead(t, states)
+
+    def record_dead_claims(self, t: float, replicas: dict[str, Iterable[Task]]) -> None:
+        """Read only the dead robots' claimed tasks in every live replica at ``t``.
+
+        Cheap enough to call every network tick while :attr:`dead_claims` is not empty, so
+        the reallocation time is measured to that tick, not to the snapshot period.
+        """
+        if not self.dead_claims:
+            return
+        want = self.dead_claims.keys()
+        states = {rid: {tk.id: (int(tk.stage), tk.epoch, tk.version, tk.owner)
+                        for tk in tasks if tk.id in want}
+                  for rid, tasks in replicas.items()}
+        self._check_dead(t, states)
+
+    def _check_dead(self, t: float, states: dict[str, dict[str, _State]]) -> None:
         # Dead robots' claims: moved on once every live replica shows another owner or an end.
         for tid, (robot, td) in list(self.dead_claims.items()):
             views = [s.get(tid) for s in states.values()]

@@ -591,6 +591,8 @@ class Mission:
         for intruder in self.intruders:
             intruder.tick(t)
         self.net.advance(t)
+        if self.checker.dead_claims:
+            self.checker.record_dead_claims(t, self._replicas())
 
     def _bookkeep(self, t: float) -> None:
         d, m = self.scene.data, self.scene.model

@@ -82,3 +82,17 @@ def test_dead_robot_claims_reallocation_time():
     c.record_snapshot(110.0, {"spot": [T("spot:1", owner="anymal")]})
     c.record_snapshot(131.0, {"spot": [T("spot:1", owner="spot", version=3, epoch=1)]})
     assert c.report(131.0)["realloc_s"] == 31.0
+
+
+def test_dead_claims_read_between_snapshots_give_the_takeover_time():
+    # The light per-tick read sees the takeover at 130.4 s, not at the next 5 s snapshot.
+    c = checker()
+    c.record_death(100.0, "anymal", [T("spot:1", owner="anymal"), T("spot:2", owner="spot")])
+    assert set(c.dead_claims) == {"spot:1"}  # only the dead robot's own claims
+    c.record_dead_claims(120.0, {"spot": [T("spot:1", owner="anymal")]})
+    assert c.dead_claims
+    c.record_dead_claims(130.4, {"spot": [T("spot:1", owner="spot", version=3, epoch=1),
+                                          T("spot:2", owner="spot")]})
+    assert not c.dead_claims
+    rep = c.report(135.0)
+    assert abs(rep["realloc_s"] - 30.4) < 1e-9 and rep["realloc_pending"] == 0

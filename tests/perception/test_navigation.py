@@ -72,3 +72,50 @@ def test_without_detours_the_robot_waits_behind_the_other(monkeypatch: pytest.Mo
     a = _agent()
     arrived, _ = _drive(a, (16.0, 10.0), np.array([8.0, 10.0]), 60.0)
     assert not arrived and a.detours == 0
+
+
+def _rock_scan(center: tuple[float, float], half: float, height: float) -> np.ndarray:
+    g = np.arange(-half, half + 1e-9, 0.05)
+    xx, yy = np.meshgrid(g + center[0], g + center[1])
+    top = np.column_stack([xx.ravel(), yy.ravel(), np.full(xx.size, height)])
+    flat = _flat_scan()
+    keep = (np.abs(flat[:, 0] - center[0]) > half + 0.05) | (np.abs(flat[:, 1] - center[1]) > half + 0.05)
+    return np.vstack([flat[keep], top])
+
+
+def _drift_drive(a: RobotAgent, goal: tuple[float, float], rock: tuple[float, float],
+                 seconds: float) -> float:
+    """Drive with a lateral drift to the right (a trot slipping in turns); returns the
+    closest approach of the base centre to the rock's centre."""
+    x, y, yaw, dt = 2.0, 10.0, 0.0, 0.1
+    pts = _rock_scan(rock, 0.25, 0.5)
+    closest = math.inf
+    for k in range(int(seconds / dt)):
+        now = k * dt
+        scan = k % 10 == 0  # a scan a second from where the robot stands (5 m range)
+        obs = Observation(now, x, y, yaw, scan_points=pts if scan else None,
+                          sensor_origin=np.array([x, y, 0.5]) if scan else None)
+        a.perceive(obs)
+        if scan:
+            a.share.refresh_local()
+        a.path_cost.now = now
+        cmd, status = a.navigate(obs, goal, 0.3)
+        if status == "arrived":
+            break
+        yaw += cmd.wz * dt
+        drift = 0.6 * cmd.vx  # metres sideways per metre forward, to the right
+        x += (cmd.vx * math.cos(yaw) + drift * math.sin(yaw)) * dt
+        y += (cmd.vx * math.sin(yaw) - drift * math.cos(yaw)) * dt
+        closest = min(closest, math.hypot(x - rock[0], y - rock[1]))
+    return closest
+
+
+def test_robot_drifting_toward_a_rock_steers_off_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    # A 0.5 m block 0.8 m right of the straight line: the path clears it by the inflation
+    # margin, the drift carries the body toward it; the probe fan must keep the body off.
+    rock = (8.0, 9.2)
+    with_fan = _drift_drive(_agent(), (16.0, 10.0), rock, 40.0)
+    monkeypatch.setattr(agent_mod, "OBSTACLE_FAN_OFF_WITHIN_M", math.inf)
+    without = _drift_drive(_agent(), (16.0, 10.0), rock, 40.0)
+    assert with_fan >= 0.6  # the body (half-width ~0.25 m) stays off the 0.5 m block
+    assert without < 0.45  # the reference, fan off, drifts onto it
