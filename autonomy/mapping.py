@@ -179,6 +179,11 @@ class GridMap:
         #: Bumped on every change; caches (distance fields) key on it.
         self.version = 0
         self._tan_max_slope = np.tan(np.deg2rad(self.config.max_slope_deg))
+        # Scratch for de-duplicating cell indices in O(n) (see _distinct), sized for the
+        # padded grid; allocated on first use (merged views that only copy never need it).
+        self._slot: np.ndarray | None = None
+        # Padded flat index -> flat cell index, -1 on the NaN border (see update_cells).
+        self._pad_to_cell: np.ndarray | None = None
 
     @classmethod
     def from_bounds(
@@ -228,7 +233,12 @@ class GridMap:
         """
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         o = np.asarray(sensor_origin, dtype=np.float64)
-        d2 = np.sum((pts - o) ** 2, axis=1)
+        # Squared distance, summed x, y, z in that order like np.sum(..., axis=1) (same
+        # bits), without numpy's slow reduction over a length-3 axis.
+        d = pts - o
+        d *= d
+        d2 = d[:, 0] + d[:, 1]
+        d2 += d[:, 2]
         pts = pts[d2 <= self.config.mapping_range**2]
         iy, ix = self.spec.cell_of(pts[:, :2])
         ok = self.spec.contains_cell(iy, ix)
@@ -237,28 +247,47 @@ class GridMap:
         iy, ix, z = iy[ok], ix[ok], pts[ok, 2]
         nx = self.spec.shape[1]
         flat = iy * nx + ix
-        cells, inv = np.unique(flat, return_inverse=True)
-        n = np.bincount(inv, minlength=len(cells))
-        s = np.bincount(inv, weights=z, minlength=len(cells))
-        lo = np.full(len(cells), np.inf)
-        hi = np.full(len(cells), -np.inf)
-        np.minimum.at(lo, inv, z)
-        np.maximum.at(hi, inv, z)
+        cells = self._distinct(flat)
+        # Compact label per point (cells are distinct, so this is well defined).
+        slot = self._slot
+        slot[cells] = np.arange(cells.size)
+        inv = slot[flat]
+        # bincount adds the points in their order, as with np.unique's labels: the same
+        # sums to the bit.
+        n = np.bincount(inv, minlength=cells.size)
+        s = np.bincount(inv, weights=z, minlength=cells.size)
         self.count.ravel()[cells] += n.astype(np.int32)
         self.sum_z.ravel()[cells] += s
-        zmin = self.zmin.ravel()
-        zmax = self.zmax.ravel()
-        zmin[cells] = np.minimum(zmin[cells], lo)
-        zmax[cells] = np.maximum(zmax[cells], hi)
-        cy, cx = cells // nx, cells % nx
-        window = (int(cy.min()), int(cy.max()) + 1, int(cx.min()), int(cx.max()) + 1)
-        self._touch_tiles(cy, cx)
+        # min/max are exact and order-free: fold the points straight into the layers.
+        np.minimum.at(self.zmin.ravel(), flat, z)
+        np.maximum.at(self.zmax.ravel(), flat, z)
+        window = (int(iy.min()), int(iy.max()) + 1, int(ix.min()), int(ix.max()) + 1)
+        self._touch_tiles(iy, ix)
         self.update_cells(cells)
         return window
 
+    def _distinct(self, idx: np.ndarray) -> np.ndarray:
+        """The distinct values of ``idx`` (indices into the padded grid), in no order.
+
+        O(len(idx)) with a grid-sized scratch array, where ``np.unique`` sorts: every
+        position writes itself into its value's slot, and the one position per value
+        that reads itself back stands for that value. (Which of several duplicates wins
+        the write does not matter: exactly one does.)
+        """
+        if self._slot is None:
+            ny, nx = self.spec.shape
+            self._slot = np.empty((ny + 2) * (nx + 2), dtype=np.intp)
+        slot = self._slot
+        pos = np.arange(idx.size)
+        slot[idx] = pos
+        return idx[slot[idx] == pos]
+
     def _touch_tiles(self, iy: np.ndarray, ix: np.ndarray) -> None:
+        """Bump the version of every tile holding one of the cells (repeats allowed)."""
         t = self.config.tile
-        tiles = np.unique((iy // t) * self.tile_shape[1] + (ix // t))
+        tiles = (iy // t) * self.tile_shape[1] + (ix // t)
+        # A fancy-indexed ``+=`` reads all, adds, then writes: a tile listed twice gets
+        # the same new value twice, i.e. it is bumped once — no de-duplication needed.
         self.tile_version.ravel()[tiles] += 1
         self.version += 1
 
@@ -320,16 +349,20 @@ class GridMap:
             elev = np.where(cnt > 0, self.sum_z.ravel()[cells] / cnt, np.nan)
         self.elevation.ravel()[cells] = elev
         pw = nx + 2
-        cy, cx = cells // nx, cells % nx
-        pcell = (cy + 1) * pw + (cx + 1)
+        # Padded index of cell (cy, cx) is (cy + 1)·pw + cx + 1 = cell + 2·cy + pw + 1.
+        pcell = cells + 2 * (cells // nx) + (pw + 1)
         self._epad.ravel()[pcell] = elev
-        # Neighbours (in padded indices), de-duplicated, dropping the NaN border.
+        # Neighbours (in padded indices), de-duplicated, dropping the NaN border. Every
+        # cell's result depends on its own neighbourhood only, so their order is free.
         offs = np.array([dy * pw + dx for dy, dx in _OFFSETS], dtype=np.int64)
-        nb = np.unique((pcell[:, None] + offs[None, :]).ravel())
-        py, px = nb // pw, nb % pw
-        keep = (py >= 1) & (py <= ny) & (px >= 1) & (px <= nx)
-        nb, py, px = nb[keep], py[keep] - 1, px[keep] - 1
-        target = py * nx + px
+        nb = self._distinct((pcell[:, None] + offs[None, :]).ravel())
+        if self._pad_to_cell is None:
+            table = np.full((ny + 2, pw), -1, dtype=np.int64)
+            table[1:-1, 1:-1] = np.arange(ny * nx).reshape(ny, nx)
+            self._pad_to_cell = table.ravel()
+        target = self._pad_to_cell[nb]
+        keep = target >= 0
+        nb, target = nb[keep], target[keep]
         zs = self._epad.ravel()[nb[None, :] + offs[:, None]]  # (9, M)
         slope, step_fit, rough = _plane_fit_3x3(zs, self.spec.resolution)
         obs = self.count.ravel()[target] > 0
@@ -359,6 +392,10 @@ class GridMap:
 
 _DX = np.array([o[1] for o in _OFFSETS], dtype=np.float64)[:, None]
 _DY = np.array([o[0] for o in _OFFSETS], dtype=np.float64)[:, None]
+#: Weights of the mask moments Σ1, Σdx, Σdy, Σdx², Σdy², Σdx·dy over a 3x3 neighbourhood.
+_MASK_MOMENTS = np.concatenate(
+    [np.ones((1, 9)), _DX.T, _DY.T, (_DX * _DX).T, (_DY * _DY).T, (_DX * _DY).T]
+)
 
 
 def _plane_fit_3x3(zs: np.ndarray, res: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -377,9 +414,10 @@ def _plane_fit_3x3(zs: np.ndarray, res: float) -> tuple[np.ndarray, np.ndarray, 
     z = np.where(m, zs, 0.0)
     # Work in cell units (dx, dy ∈ {-1, 0, 1}); the gradient is divided by res at the end.
     dx, dy = _DX, _DY
-    s1 = mf.sum(0)
-    sx, sy = (mf * dx).sum(0), (mf * dy).sum(0)
-    sxx, syy, sxy = (mf * (dx * dx)).sum(0), (mf * (dy * dy)).sum(0), (mf * (dx * dy)).sum(0)
+    # The moments of the known-cell mask are sums of small integers: exact in any order,
+    # and never -0.0 (each sum has no negative term, or a +0.0 one from a zero weight),
+    # so one matrix product gives the same bits as summing the rows one by one.
+    s1, sx, sy, sxx, syy, sxy = _MASK_MOMENTS @ mf
     sz, sxz, syz = z.sum(0), (z * dx).sum(0), (z * dy).sum(0)
     # A small ridge on the gradient keeps under-determined fits (1-2 known cells, a line)
     # solvable: their gradient shrinks to 0 instead of blowing up.

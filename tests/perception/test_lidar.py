@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from functools import lru_cache
 
 import mujoco
 import numpy as np
@@ -21,6 +22,9 @@ from sim.lidar import (
     terrain_height_tri,
     yaw_rotation,
 )
+from tests.perception.scenes import lunar
+from worlds.generators import LunarConfig
+from worlds.generators import lunar as lunar_world
 from worlds.terrain import HeightGrid, Rock, Structure, World
 
 EXACT = LidarPattern(range_noise=0.0, dropout=0.0)
@@ -217,3 +221,111 @@ def test_scan_is_fast_on_an_arena_sized_grid() -> None:
         times.append(time.perf_counter() - t0)
     # ~3 ms on the reference 2-core machine; a loose bound keeps the test stable.
     assert np.median(times) < 0.015
+
+
+# -- the fast terrain march against the dense reference ----------------------------------
+
+#: Patterns the fast march must get exactly right: the mission lidar (16 x 180, 6 m),
+#: the steep near-field depth pattern (missions.runner.NEAR_FIELD, marched at 0.1 m) and
+#: one fanning over almost every elevation (steep and level rays, up and down).
+_MARCH_PATTERNS = (
+    (LidarPattern(16, (np.deg2rad(-25.0), np.deg2rad(5.0)), 180, max_range=6.0), 0.2),
+    (LidarPattern(8, (np.deg2rad(-65.0), np.deg2rad(-25.0)), 72, max_range=3.0), 0.1),
+    (LidarPattern(25, (np.deg2rad(-90.0), np.deg2rad(90.0)), 48, max_range=7.0), 0.2),
+)
+
+
+@lru_cache(maxsize=1)
+def _esric_world() -> World:
+    """The ESRIC scenario's lunar world (missions/scenarios/esric.yaml: seed 1, 0.2 m grid)."""
+    return lunar_world(1, LunarConfig(resolution=0.2, science_fraction=0.3))
+
+
+def _spiky_world(origin: tuple[float, float] = (-7.3, 3.1)) -> World:
+    """Rough terrain with single-sample spikes and pits, 0.25 m grid (3-cell tiles), off
+    the origin by default: the worst case for the coarse pass's height bound."""
+    rng = np.random.default_rng(5)
+    n, res = 81, 0.25
+    h = rng.normal(0.0, 0.05, (n, n))
+    spikes = rng.random((n, n)) < 0.02
+    h[spikes] += rng.uniform(-1.0, 1.5, spikes.sum())
+    return World("spiky", 0, HeightGrid(h, res, origin))
+
+
+def _march_poses(world: World, rng: np.random.Generator, n: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Sensor poses that stress the march: anywhere on (and just off) the grid, low over
+    its steepest ground (crater walls and rims), slightly below ground, tilted ±70°."""
+    grid = world.terrain
+    (x0, y0), (sx, sy) = grid.origin, grid.size
+    gy, gx = np.gradient(grid.heights, grid.resolution)
+    steep = np.argsort(np.hypot(gx, gy).ravel())[-max(grid.heights.size // 50, 1) :]
+    poses = []
+    for i in range(n):
+        kind = i % 4
+        if kind == 0:  # anywhere, including up to 2 m off the grid's edge
+            x, y = rng.uniform(x0 - 2, x0 + sx + 2), rng.uniform(y0 - 2, y0 + sy + 2)
+        else:  # over the steepest ground
+            iy, ix = np.unravel_index(rng.choice(steep), grid.shape)
+            x = x0 + (ix + rng.uniform(-1, 1)) * grid.resolution
+            y = y0 + (iy + rng.uniform(-1, 1)) * grid.resolution
+        ground = terrain_height_tri(grid, np.array([x]), np.array([y]))[0]
+        ground = 0.0 if np.isnan(ground) else ground
+        height = {0: rng.uniform(0.05, 1.5), 1: rng.uniform(0.02, 0.3),
+                  2: rng.uniform(0.3, 0.8), 3: rng.uniform(-0.05, 0.05)}[kind]
+        pitch, roll = rng.uniform(-1.2, 1.2), rng.uniform(-0.5, 0.5)
+        cr, sr = np.cos(roll), np.sin(roll)
+        base = yaw_rotation(rng.uniform(-np.pi, np.pi)) @ np.array(
+            [[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+        poses.append(pose_from_mount([x, y, ground + height], base, [0, 0, 0], pitch))
+    return poses
+
+
+@pytest.mark.parametrize("which", ["esric", "lunar", "spiky"])
+def test_fast_march_equals_dense_reference(which: str) -> None:
+    world = {"esric": _esric_world, "lunar": lunar, "spiky": _spiky_world}[which]()
+    rng = np.random.default_rng(11)
+    poses = _march_poses(world, rng, 48)
+    hits = starts_below = 0
+    for pattern, step in _MARCH_PATTERNS:
+        lidar = Lidar(world, pattern, step=step)
+        for k, (origin, rot) in enumerate(poses):
+            dirs = lidar._dirs_sensor @ rot.T
+            t_max = np.full(len(dirs), pattern.max_range)
+            if k % 3 == 0:  # objects in front of some rays cut their march short
+                cut = rng.random(len(dirs)) < 0.3
+                t_max[cut] = rng.uniform(0.0, pattern.max_range, cut.sum())
+            fast = lidar._march_terrain(origin, dirs, t_max)
+            ref = lidar._march_terrain_reference(origin, dirs, t_max)
+            # Same samples, same arithmetic: identical to the bit, hits and misses alike.
+            np.testing.assert_array_equal(fast, ref)
+            hits += int(np.isfinite(ref).sum())
+            starts_below += int((ref == 0.0).sum())
+    assert hits > 50_000
+    assert starts_below > 0  # poses just below ground were exercised
+
+
+@pytest.mark.parametrize("origin", [(-7.3, 3.1), (0.0, 0.0)])
+def test_fast_clearance_equals_terrain_height_tri(origin: tuple[float, float]) -> None:
+    world = _spiky_world(origin)
+    grid = world.terrain
+    lidar = Lidar(world)
+    rng = np.random.default_rng(2)
+    ny, nx = grid.shape
+    # Points on sample rows/columns, on the grid's edges and just past them, and far off.
+    # With the grid at the origin (and 0.25 m cells) these land exactly where meant.
+    fx = np.concatenate([rng.uniform(-3, nx + 2, 4000), np.arange(-1, nx + 1),
+                         [0.0, nx - 1.0, np.nextafter(0.0, -1), np.nextafter(nx - 1.0, nx)]])
+    fy = rng.permutation(np.resize(np.concatenate([rng.uniform(-3, ny + 2, 2000),
+                                                   np.arange(-1, ny + 1)]), fx.size))
+    x = grid.origin[0] + fx * grid.resolution
+    y = grid.origin[1] + fy * grid.resolution
+    o = np.array([0.0, 0.0, 0.4])
+    d = np.stack([x, y, rng.uniform(-1, 1, x.size)], axis=1)
+    t = np.ones(x.size)  # o + d·1 = (x, y, ·) exactly
+    want = lidar._clearance(o, d, t)
+    got = lidar._clearance_fast(o, d[:, 0], d[:, 1], d[:, 2], t, interior=False)
+    np.testing.assert_array_equal(got, want)
+    assert np.isnan(want).sum() > 100 and np.isfinite(want).sum() > 1000
+    inside = (fx > 0.5) & (fx < nx - 1.5) & (fy > 0.5) & (fy < ny - 1.5)
+    got_in = lidar._clearance_fast(o, d[inside, 0], d[inside, 1], d[inside, 2], t[inside], True)
+    np.testing.assert_array_equal(got_in, want[inside])

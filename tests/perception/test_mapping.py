@@ -142,3 +142,80 @@ def test_pattern_is_configurable() -> None:
                                                 np.random.default_rng(0))
     assert scan.n_rays == 720
     assert np.all(scan.ranges[scan.hit] <= 5.0 + 0.05)
+
+
+def _reference_insert(raw: dict[str, np.ndarray], gmap: GridMap, points: np.ndarray,
+                      origin: np.ndarray) -> tuple[int, int, int, int] | None:
+    """What GridMap.insert must do to the raw layers, one point at a time.
+
+    Per scan, a cell's new heights are summed in point order starting from 0.0 and then
+    added to the layer (the bits insert's per-scan bincount gives); tiles touched are
+    bumped once per scan.
+    """
+    spec, nx = gmap.spec, gmap.spec.shape[1]
+    t = gmap.config.tile
+    scan_sum: dict[int, float] = {}
+    tiles = set()
+    cells_y, cells_x = [], []
+    for p in points:
+        if float(np.sum((p - origin) ** 2)) > gmap.config.mapping_range**2:
+            continue
+        iy, ix = (int(v[0]) for v in spec.cell_of(p[None, :2]))
+        if not spec.contains_cell(np.array(iy), np.array(ix)):
+            continue
+        c = iy * nx + ix
+        raw["count"].ravel()[c] += 1
+        scan_sum[c] = scan_sum.get(c, 0.0) + p[2]
+        raw["zmin"].ravel()[c] = min(raw["zmin"].ravel()[c], p[2])
+        raw["zmax"].ravel()[c] = max(raw["zmax"].ravel()[c], p[2])
+        tiles.add((iy // t, ix // t))
+        cells_y.append(iy)
+        cells_x.append(ix)
+    for c, s in scan_sum.items():
+        raw["sum_z"].ravel()[c] += s
+    for tile in tiles:
+        raw["tile_version"][tile] += 1
+    if not cells_y:
+        return None
+    return min(cells_y), max(cells_y) + 1, min(cells_x), max(cells_x) + 1
+
+
+def test_insert_matches_point_by_point_reference() -> None:
+    world = lunar(0)
+    path = polyline([(10, 10), (16, 12)], spacing=1.0)
+    scans = scans_along(world, path)
+    # The near-field pattern too (missions.runner.NEAR_FIELD): dense hits, many per cell.
+    near = LidarPattern(8, (np.deg2rad(-65.0), np.deg2rad(-25.0)), 72, max_range=3.0)
+    scans += scans_along(world, path, pattern=near)
+    gmap = GridMap.from_bounds(world.terrain.bounds)
+    raw = {"count": np.zeros(gmap.spec.shape, np.int32), "sum_z": np.zeros(gmap.spec.shape),
+           "zmin": np.full(gmap.spec.shape, np.inf), "zmax": np.full(gmap.spec.shape, -np.inf),
+           "tile_version": np.zeros(gmap.tile_shape, np.int64)}
+    for k, scan in enumerate(scans):
+        # Out-of-range and off-grid points (and duplicates) must be handled as well.
+        pts = np.concatenate([scan.points, scan.points[:50], [[-5.0, 3.0, 0.0]],
+                              scan.origin + [[9.0, 0.0, 0.0]]])
+        assert gmap.insert(pts, scan.origin) == _reference_insert(raw, gmap, pts, scan.origin)
+        assert gmap.version == k + 1
+    for name, want in raw.items():
+        np.testing.assert_array_equal(getattr(gmap, name), want, err_msg=name)
+    # The derived layers the inserts left equal a full recompute from the raw layers.
+    layers = [gmap.elevation, gmap.slope, gmap.step, gmap.roughness, gmap.cost]
+    before = [a.copy() for a in layers]
+    gmap.update_derived(None)
+    for a, b in zip(before, layers, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_update_cells_ignores_order_and_repeats() -> None:
+    world = lunar(1)
+    a = _map_of(world, polyline([(10, 10), (14, 12)]))
+    b = GridMap(a.spec, a.config)
+    for name in ("count", "sum_z", "zmin", "zmax"):
+        getattr(b, name)[:] = getattr(a, name)
+    cells = np.flatnonzero(a.observed)
+    rng = np.random.default_rng(0)
+    a.update_cells(cells)
+    b.update_cells(rng.permutation(np.concatenate([cells, cells[::3]])))
+    for name in ("elevation", "slope", "step", "roughness", "cost"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
