@@ -44,6 +44,9 @@ MAP_CHANNEL = "map"
 LATERAL_ACCEL_MAX = 0.4
 #: Other robots closer than this ahead are avoided, metres.
 AVOID_RANGE = 2.0
+#: Period of the task node's tick (s). Sync and planning need no more than 2 Hz (the
+#: planner itself replans every ``plan_period_s``); path following keeps the caller's rate.
+NODE_TICK_S = 0.5
 #: Ground cost reported with an obstacle within half a metre of the body: the follower
 #: then trots at 1 / this of its top speed past it.
 OBSTACLE_NEAR_COST = 2.5
@@ -381,6 +384,7 @@ class RobotAgent:
         self._dead = False
         self._movers: np.ndarray | None = None
         self._held_since: float | None = None
+        self._next_node_tick = -math.inf
         self._discs: dict[tuple[int, float], np.ndarray] = {}
         self._detour_until = -math.inf
         self._keep_out: np.ndarray | None = None
@@ -505,13 +509,19 @@ class RobotAgent:
         self.blacklist.pose = (obs.x, obs.y, obs.yaw)
         self.path_cost.now = obs.now
         self._explore_tasks(obs.now)
-        state = RobotState(obs.x, obs.y, obs.yaw, obs.battery, obs.health, self.config.top_speed)
-        decision = self.node.tick(obs.now, state)
-        self.last_log = decision.log
-        for lc in decision.lost:
-            self._event(obs.now, "yield", f"{self.id} yielded {lc.task_id} to {lc.winner}"
-                        if hasattr(lc, "winner") else f"{self.id} lost claim {lc.task_id}")
-        task = decision.task
+        task = self.node.current_task()
+        # The task node (sync, conflicts, the planner) runs at NODE_TICK_S; the behaviour
+        # below at the caller's rate. An idle robot, or one whose task just ended, asks the
+        # node at once so it never waits for work.
+        if obs.now >= self._next_node_tick or task is None or task.stage != Stage.LIVE:
+            self._next_node_tick = obs.now + NODE_TICK_S
+            state = RobotState(obs.x, obs.y, obs.yaw, obs.battery, obs.health, self.config.top_speed)
+            decision = self.node.tick(obs.now, state)
+            self.last_log = decision.log
+            for lc in decision.lost:
+                self._event(obs.now, "yield", f"{self.id} yielded {lc.task_id} to {lc.winner}"
+                            if hasattr(lc, "winner") else f"{self.id} lost claim {lc.task_id}")
+            task = decision.task
         if self._exec is not None and (task is None or task.id != self._exec.task.id):
             self._abort(obs.now, "replanned" if task is not None else "no task")
         if task is not None and self._exec is None:

@@ -103,14 +103,18 @@ def test_slope_limits(slope: float, traversable: bool) -> None:
         assert np.nanmedian(gmap.cost[ring]) > 1.1  # slopes cost more than flat ground
 
 
-def test_incremental_update_equals_full_recompute() -> None:
-    world = lunar(1)
-    gmap = _map_of(world, polyline([(10, 10), (20, 14)]))
+def _assert_derived_equal_full_recompute(gmap: GridMap) -> None:
     layers = [gmap.elevation, gmap.slope, gmap.step, gmap.roughness, gmap.cost]
     before = [a.copy() for a in layers]
     gmap.update_derived(None)
     for a, b in zip(before, layers, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_incremental_update_equals_full_recompute() -> None:
+    world = lunar(1)
+    gmap = _map_of(world, polyline([(10, 10), (20, 14)]))
+    _assert_derived_equal_full_recompute(gmap)
 
 
 def test_far_points_and_out_of_bounds_points_are_ignored() -> None:
@@ -200,11 +204,7 @@ def test_insert_matches_point_by_point_reference() -> None:
     for name, want in raw.items():
         np.testing.assert_array_equal(getattr(gmap, name), want, err_msg=name)
     # The derived layers the inserts left equal a full recompute from the raw layers.
-    layers = [gmap.elevation, gmap.slope, gmap.step, gmap.roughness, gmap.cost]
-    before = [a.copy() for a in layers]
-    gmap.update_derived(None)
-    for a, b in zip(before, layers, strict=True):
-        np.testing.assert_array_equal(a, b)
+    _assert_derived_equal_full_recompute(gmap)
 
 
 def test_update_cells_ignores_order_and_repeats() -> None:
