@@ -49,7 +49,7 @@ AVOID_RANGE = 2.0
 NODE_TICK_S = 0.5
 #: Ground cost reported with an obstacle within half a metre of the body: the follower
 #: then trots at 1 / this of its top speed past it.
-OBSTACLE_NEAR_COST = 2.5
+OBSTACLE_NEAR_COST = 2.0
 #: Within this of its goal a robot no longer steers away from obstacles: goals next to
 #: rocks (the Husky's arm stand-off, about 1 m from a rock's centre) must be reachable, and
 #: the follower is slow there anyway.
@@ -323,7 +323,10 @@ class RobotAgent:
         self.arena_mask = spec.polygon_mask(cfg.arena)
         # Half a metre of clearance from obstacles: a foot on a rock's flank is how a trotting
         # robot trips.
-        self.path_cost = ThrottledGridPathCost(self.share.merged, PlanConfig(inflate_radius=0.45))
+        # Cost map rebuilt every 6 s (obstacles seen on the path force it sooner): each
+        # rebuild drops the distance fields the planner reuses.
+        self.path_cost = ThrottledGridPathCost(self.share.merged, PlanConfig(inflate_radius=0.45),
+                                               refresh_s=6.0)
         self.blacklist = PlannerPathCost(self.path_cost)
         # Half the distance the robot could have walked while turning in place.
         self.blacklist.turn_m_per_rad = 0.5 * cfg.top_speed / max(cfg.top_yaw_rate, 1e-3)
@@ -719,8 +722,9 @@ class RobotAgent:
             right = int(hit[_OBSTACLE_FAN_ANGLES < 0].sum())
             turn = -1.0 if left > right else 1.0
             return 0.0, turn * 0.5 * self.config.top_yaw_rate
+        # Steer only: the ground cost already slowed the robot near the obstacle.
         wz = float(np.clip(wz + 0.35 * push, -self.config.top_yaw_rate, self.config.top_yaw_rate))
-        return min(vx, 0.35), wz
+        return vx, wz
 
     def _avoid_movers(self, obs: Observation, vx: float, wz: float
                       ) -> tuple[float, float, np.ndarray | None]:

@@ -125,8 +125,24 @@ def _structure(ny: int, nx: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
     return indptr, nbr.ravel(), length, valid.ravel()
 
 
+#: Graphs of the last few cost grids: (the array, a copy of its values, resolution, graph).
+#: A robot runs several Dijkstras on one coarse grid between rebuilds; the copy makes a hit
+#: safe even if a caller edited the array in place since.
+_GRAPHS: list[tuple[np.ndarray, np.ndarray, float, sp.csr_matrix]] = []
+
+
 def grid_graph(cost: np.ndarray, res: float) -> sp.csr_matrix:
     """The weighted 8-connected graph of a cost grid (refused cells: infinite edges)."""
+    for arr, values, r, g in _GRAPHS:
+        if arr is cost and r == res and np.array_equal(values, cost, equal_nan=True):
+            return g
+    g = _build_graph(cost, res)
+    _GRAPHS.insert(0, (cost, cost.copy(), res, g))
+    del _GRAPHS[8:]
+    return g
+
+
+def _build_graph(cost: np.ndarray, res: float) -> sp.csr_matrix:
     ny, nx = cost.shape
     indptr, indices, length, valid = _structure(ny, nx)
     c = cost.ravel()

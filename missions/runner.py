@@ -76,11 +76,13 @@ KIND_COLORS = {
 }
 
 
-#: Near-field depth sensing (Spot's and ANYmal's body stereo cameras, the Husky's bumper
-#: camera): 8 rows looking 25°–65° down, 3 m range.
+#: Near-field depth sensing (Spot's and ANYmal's front and side body stereo cameras, the
+#: Husky's bumper camera): 8 rows looking 25°–65° down, 3 m range, 5° apart over the front
+#: 240° — the ground behind is what the robot just walked over (a full turn cost a third
+#: more rays for no decision).
 NEAR_FIELD = LidarPattern(channels=8, vfov=(math.radians(-65.0), math.radians(-25.0)),
-                          h_samples=72, max_range=3.0, min_range=0.3, rate_hz=2.0,
-                          range_noise=0.005, dropout=0.01)
+                          h_samples=48, hfov=math.radians(240.0), max_range=3.0, min_range=0.3,
+                          rate_hz=2.0, range_noise=0.005, dropout=0.01)
 
 
 def stream(seed: int, name: str) -> np.random.Generator:

@@ -193,3 +193,14 @@ def test_whole_arena_plan_time() -> None:
     dt = time.perf_counter() - t0
     assert path is not None
     assert dt < 0.1  # ~10 ms on the reference machine
+
+
+def test_graph_cache_never_serves_a_grid_edited_in_place() -> None:
+    spec = GridSpec((0.0, 0.0), 0.5, (20, 20))
+    cost = np.ones((20, 20))
+    a = distance_field(cost, spec, np.array([0.2, 0.2]))
+    b = distance_field(cost, spec, np.array([0.2, 0.2]))  # served from the cache
+    np.testing.assert_array_equal(a.dist, b.dist)
+    cost[:, 10] = np.inf  # a wall, written into the same array
+    c = distance_field(cost, spec, np.array([0.2, 0.2]))
+    assert np.isinf(c.dist[:, 11:]).all() and np.isfinite(a.dist[:, 11:]).all()
