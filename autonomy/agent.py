@@ -44,6 +44,15 @@ MAP_CHANNEL = "map"
 LATERAL_ACCEL_MAX = 0.4
 #: Other robots closer than this ahead are avoided, metres.
 AVOID_RANGE = 2.0
+#: Trying to move this long without 0.6 m of headway means stuck (s); the issue's floor
+#: is "no progress for 30 s replans or gives the task up".
+STUCK_AFTER_S = 25.0
+#: A stuck robot walks backwards this long at this speed, out of the trap (s, m/s).
+ESCAPE_S = 4.0
+ESCAPE_SPEED = 0.3
+#: The trap's spot stays out of the robot's paths: radius (m) and for how long (s).
+TRAP_RADIUS_M = 1.0
+TRAP_HOLD_S = 300.0
 #: Period of the task node's tick (s). Sync and planning need no more than 2 Hz (the
 #: planner itself replans every ``plan_period_s``); path following keeps the caller's rate.
 NODE_TICK_S = 0.5
@@ -388,6 +397,12 @@ class RobotAgent:
         self._movers: np.ndarray | None = None
         self._held_since: float | None = None
         self._next_node_tick = -math.inf
+        self._progress_ref: tuple[float, float, float] | None = None
+        self._last_nav = -math.inf
+        self._escape_until = -math.inf
+        self._traps: list[tuple[float, float, float, float]] = []  # x, y, radius, until
+        #: Times the robot found itself stuck and backed out (for logs and tests).
+        self.stuck_events = 0
         self._discs: dict[tuple[int, float], np.ndarray] = {}
         self._detour_until = -math.inf
         self._keep_out: np.ndarray | None = None
@@ -609,6 +624,10 @@ class RobotAgent:
     def navigate(self, obs: Observation, goal: tuple[float, float], tol: float) -> tuple[Command, str]:
         """Velocity goal toward ``goal``; status ``arrived``, ``moving`` or ``blocked``."""
         xy = np.array([obs.x, obs.y])
+        if obs.now < self._escape_until:
+            return Command(vx=-ESCAPE_SPEED), "moving"  # backing out of a trap
+        if self._stuck(obs, xy):
+            return Command(vx=-ESCAPE_SPEED), "blocked"
         if math.hypot(goal[0] - obs.x, goal[1] - obs.y) <= tol:
             self.follower.clear()
             self._path_goal = None
@@ -621,8 +640,7 @@ class RobotAgent:
             self.path_cost.invalidate()
             stale = True
         if stale or self.follower.path is None:
-            keep = self._keep_out if obs.now < self._detour_until else None
-            path = self.path_cost.plan(xy, np.asarray(goal, float), keep_out=keep)
+            path = self.path_cost.plan(xy, np.asarray(goal, float), keep_out=self._keep_outs(obs.now))
             self._path_t = obs.now
             if path is None:
                 return Command(), "blocked"
@@ -652,6 +670,43 @@ class RobotAgent:
         if abs(vx * wz) > LATERAL_ACCEL_MAX:
             vx = math.copysign(LATERAL_ACCEL_MAX / abs(wz), vx)
         return Command(vx, c.vy, wz), "moving"
+
+    def _keep_outs(self, now: float) -> np.ndarray | None:
+        """Discs the driven path must avoid now: a robot being detoured, recent traps."""
+        self._traps = [t for t in self._traps if t[3] > now]
+        discs = [t[:3] for t in self._traps]
+        if self._keep_out is not None and now < self._detour_until:
+            discs.extend(map(tuple, self._keep_out))
+        return np.array(discs, dtype=np.float64) if discs else None
+
+    def _stuck(self, obs: Observation, xy: np.ndarray) -> bool:
+        """Whether the robot has tried to move for ``STUCK_AFTER_S`` without getting anywhere.
+
+        The follower's blocked clock restarts with every new goal, and a planner that keeps
+        switching tasks never lets it run out — while the robot stands trotting in place
+        (ANYmal in a 19° crater bowl, 400 s). This check is on the body's own displacement,
+        whatever the goal: a trapped robot backs out, keeps that spot out of its paths for
+        a while (``TRAP_HOLD_S``) and gives the task up.
+        """
+        ref = self._progress_ref
+        if ref is None or obs.now - self._last_nav > 1.0 or math.hypot(xy[0] - ref[1], xy[1] - ref[2]) > 0.6:
+            self._progress_ref = (obs.now, float(xy[0]), float(xy[1]))
+            self._last_nav = obs.now
+            return False
+        self._last_nav = obs.now
+        if obs.now - ref[0] < STUCK_AFTER_S:
+            return False
+        self._progress_ref = None
+        self._escape_until = obs.now + ESCAPE_S
+        self._traps.append((float(xy[0]), float(xy[1]), TRAP_RADIUS_M, obs.now + TRAP_HOLD_S))
+        self.follower.clear()
+        self._path_goal = None
+        self.stuck_events += 1
+        self._event(obs.now, "stuck", f"{self.id} made no headway for {STUCK_AFTER_S:.0f} s at "
+                    f"({xy[0]:.1f}, {xy[1]:.1f}): backs out, avoids the spot")
+        if self._exec is not None:
+            self.give_up(obs.now, "stuck")
+        return True
 
     def _ground_cost(self, xy: np.ndarray, yaw: float) -> float:
         """Traversal cost of the ground under and just ahead of the robot (1 = flat, smooth).
@@ -704,8 +759,8 @@ class RobotAgent:
         The path keeps its inflation margin from rocks, but a trotting robot drifts off it
         in turns by a few decimetres (Spot, passing a 0.5 m tall rock 0.64 m off its path,
         drifted onto it and fell). An obstacle inside the probe fan ahead turns the robot
-        away from it and slows it; one straight ahead and close stops it, turning toward
-        the freer side, so the next path query (the follower re-plans) takes it round.
+        away from it; one on the path itself is the replanning check's business
+        (:meth:`_obstacle_ahead`).
         """
         if vx <= 0:
             return vx, wz
@@ -717,12 +772,8 @@ class RobotAgent:
         rel = _OBSTACLE_FAN_ANGLES[hit]
         # Turn away from the side with the obstacle(s); weighted to the nearest bearings.
         push = float(np.sum(-np.sign(rel) * np.cos(rel)))
-        if np.any((np.abs(rel) < np.radians(25)) & (_OBSTACLE_FAN_RANGES[hit] <= 0.5)):
-            left = int(hit[_OBSTACLE_FAN_ANGLES > 0].sum())
-            right = int(hit[_OBSTACLE_FAN_ANGLES < 0].sum())
-            turn = -1.0 if left > right else 1.0
-            return 0.0, turn * 0.5 * self.config.top_yaw_rate
-        # Steer only: the ground cost already slowed the robot near the obstacle.
+        # Steer only, never stop: the ground cost already slowed the robot, and a stop with
+        # a turn fought the follower's turn back (robots spun in place for minutes).
         wz = float(np.clip(wz + 0.35 * push, -self.config.top_yaw_rate, self.config.top_yaw_rate))
         return vx, wz
 

@@ -440,6 +440,10 @@ class Mission:
         for i, r in enumerate(self.rt):
             period = 1.0 / r.lidar.pattern.rate_hz
             run.every("sensing", period, lambda t, r=r: self._sense(r, t), phase=period * i / n)
+            if r.near is not None:
+                near = 1.0 / r.near.pattern.rate_hz
+                run.every("sensing", near, lambda t, r=r: self._sense_near(r, t),
+                          phase=near * (i + 0.5) / n)
         # Mapping folds in a second of scans at a time: inserting two scans in one batch
         # costs little more than one.
         run.every("mapping", 1.0, self._map_all, phase=0.25)
@@ -469,14 +473,29 @@ class Mission:
         # Scans queue up until the robot's next mapping cycle (each keeps its own origin, as
         # the mapping range is measured from where the scan was taken).
         r.pending_scans.append((scan.points_except(KIND_DYNAMIC), scan.origin))
-        if r.near is not None and r.lidar_mode is None:
-            # The body's depth cameras see the ground right around the feet, where the
-            # spinning lidar is blind (its lowest beam reaches the ground ~2 m out).
-            near = r.near.scan(origin, srot, self.lidar_rng, t, spheres=others)
-            r.pending_scans.append((near.points_except(KIND_DYNAMIC), near.origin))
+        self._track_movers(r, scan)
+        self._last_scan[r.name] = scan
+
+    def _sense_near(self, r: _RobotRuntime, t: float) -> None:
+        """The body's depth cameras: the ground right around the feet, where the spinning
+        lidar is blind (its lowest beam reaches the ground ~2 m out), at their own rate."""
+        if not r.alive or r.near is None or r.lidar_mode is not None:
+            return
+        d = self.scene.data
+        h = self.scene.robot(r.name)
+        rot = d.xmat[h.base_body].reshape(3, 3)
+        mount = h.capabilities.lidar
+        origin, srot = pose_from_mount(d.xpos[h.base_body], rot, mount.pos, mount.pitch)
+        others = [Sphere(tuple(d.xpos[o.base_body]), 0.45) for o in self.scene.robots if o is not h]
+        near = r.near.scan(origin, srot, self.lidar_rng, t, spheres=others)
+        r.pending_scans.append((near.points_except(KIND_DYNAMIC), near.origin))
+        self._track_movers(r, near)
+
+    @staticmethod
+    def _track_movers(r: _RobotRuntime, scan) -> None:
+        # Other robots as the latest scan saw them (local avoidance; the map leaves them out).
         movers = scan.hit & (scan.kind == KIND_DYNAMIC)
         r.movers = (scan.origin + scan.directions[movers] * scan.ranges[movers, None])[:, :2]
-        self._last_scan[r.name] = scan
 
     def _observation(self, r: _RobotRuntime, t: float, scans: bool) -> Observation:
         d = self.scene.data

@@ -20,18 +20,21 @@ mapping:
 team:
   - name: spot
     kind: spot
+    lidar: {rate_hz: 1.0}     # mapping lidar: 1 Hz maps a 5 m swath at 1.6 m/s; the body cameras run at 2 Hz
     start: {x: 8.5, y: 4.5, yaw: 0.0}
     weights: {type: 1.0, path: 1.0, battery: 1.0, health: 10.0}
     # Spot is the fast explorer: mapping first, rock candidates when they are close.
     type_values: {exploration: 30.0, rock_candidate: 27.0, recharge: 0.0}
   - name: anymal
     kind: anymal
+    lidar: {rate_hz: 1.0}     # mapping lidar: 1 Hz maps a 5 m swath at 1.6 m/s; the body cameras run at 2 Hz
     start: {x: 4.5, y: 8.5, yaw: 1.57}
     weights: {type: 1.0, path: 1.0, battery: 1.0, health: 10.0}
     # ANYmal checks rock candidates first (its side holds the habitat mock-up).
     type_values: {exploration: 30.0, rock_candidate: 36.0, recharge: 0.0}
   - name: husky
     kind: husky
+    lidar: {rate_hz: 1.0}     # mapping lidar: 1 Hz maps a 5 m swath at 1.6 m/s; the body cameras run at 2 Hz
     start: {x: 8.0, y: 8.0, yaw: 0.78}
     weights: {type: 1.0, path: 1.0, battery: 1.0, health: 10.0}
     # The analysis tasks are the highest value and only the Husky carries the tools.

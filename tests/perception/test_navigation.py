@@ -69,6 +69,7 @@ def test_without_detours_the_robot_waits_behind_the_other(monkeypatch: pytest.Mo
     # The reference: the same scene with the detour switched off never gets there — this is
     # the mutual wait that froze both explorers for 90 s in the ESRIC mission.
     monkeypatch.setattr(agent_mod, "MOVER_DETOUR_AFTER_S", math.inf)
+    monkeypatch.setattr(agent_mod, "STUCK_AFTER_S", math.inf)  # its own fallback, also off
     a = _agent()
     arrived, _ = _drive(a, (16.0, 10.0), np.array([8.0, 10.0]), 60.0)
     assert not arrived and a.detours == 0
@@ -119,3 +120,32 @@ def test_robot_drifting_toward_a_rock_steers_off_it(monkeypatch: pytest.MonkeyPa
     without = _drift_drive(_agent(), (16.0, 10.0), rock, 40.0)
     assert with_fan >= 0.6  # the body (half-width ~0.25 m) stays off the 0.5 m block
     assert without < 0.45  # the reference, fan off, drifts onto it
+
+
+def test_a_robot_that_gets_nowhere_backs_out_and_avoids_the_spot() -> None:
+    # The body does not move whatever is commanded (trotting in place on a slope it cannot
+    # climb): after STUCK_AFTER_S of trying, the robot reports blocked, walks backwards for
+    # ESCAPE_S, and its next path keeps the trap's disc clear.
+    a = _agent()
+    pts = _flat_scan()
+    x, y, yaw = 8.0, 10.0, 0.0
+    cmds = []
+    for k in range(int(40.0 / 0.1)):
+        now = k * 0.1
+        obs = Observation(now, x, y, yaw, scan_points=pts if k == 0 else None,
+                          sensor_origin=np.array([x, y, 0.5]) if k == 0 else None)
+        a.perceive(obs)
+        if k == 0:
+            a.share.refresh_local()
+        a.path_cost.now = now
+        cmds.append((now, *a.navigate(obs, (16.0, 10.0), 0.3)))
+    assert a.stuck_events == 1
+    t_stuck = next(t for t, _c, st in cmds if st == "blocked")
+    assert agent_mod.STUCK_AFTER_S <= t_stuck <= agent_mod.STUCK_AFTER_S + 1.0
+    backing = [c.vx for t, c, _ in cmds if t_stuck < t < t_stuck + agent_mod.ESCAPE_S - 0.2]
+    assert backing and all(v < 0 for v in backing)
+    # Planned from just outside the trap, the path goes round the spot where it stood.
+    path = a.path_cost.plan(np.array([6.5, 10.0]), np.array([16.0, 10.0]),
+                            keep_out=a._keep_outs(t_stuck + 1.0))
+    dense = np.concatenate([np.linspace(p, q, 30) for p, q in zip(path[:-1], path[1:], strict=True)])
+    assert np.hypot(dense[:, 0] - 8.0, dense[:, 1] - 10.0).min() >= agent_mod.TRAP_RADIUS_M - 0.2
