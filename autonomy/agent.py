@@ -822,8 +822,18 @@ class RobotAgent:
         keep = np.array([[float(other[0]), float(other[1]), MOVER_KEEP_OUT_M]])
         if math.hypot(goal[0] - other[0], goal[1] - other[1]) < MOVER_KEEP_OUT_M:
             return  # the goal is where the other robot stands: nothing to go round
-        path = self.path_cost.plan(xy, np.asarray(goal, float), keep_out=keep)
+        # Keep right: a second disc closes the passage on our left of the other robot, so
+        # two robots detouring round each other at once pass on opposite sides (each on its
+        # right) instead of picking the same gap. Without a way on the right, either side.
+        u = (np.asarray(other, float) - xy) / max(float(np.hypot(*(np.asarray(other, float) - xy))), 1e-6)
+        left = np.array([-u[1], u[0]])
+        keep_right = np.vstack([keep, [*(np.asarray(other, float) + 1.2 * left), 0.9]])
         self.detours += 1
+        path = self.path_cost.plan(xy, np.asarray(goal, float), keep_out=keep_right)
+        if path is not None:
+            keep = keep_right
+        else:
+            path = self.path_cost.plan(xy, np.asarray(goal, float), keep_out=keep)
         if path is None:
             return
         self.follower.update_path(path)

@@ -33,9 +33,12 @@ def _flat_scan() -> np.ndarray:
     return np.column_stack([xx.ravel(), yy.ravel(), np.zeros(xx.size)])
 
 
-def _drive(a: RobotAgent, goal: tuple[float, float], other: np.ndarray, seconds: float
-           ) -> tuple[bool, float]:
-    """Drive a point robot to ``goal``; returns (arrived, closest approach to ``other``)."""
+def _drive(a: RobotAgent, goal: tuple[float, float], other: np.ndarray, seconds: float,
+           passing: list | None = None) -> tuple[bool, float]:
+    """Drive a point robot to ``goal``; returns (arrived, closest approach to ``other``).
+
+    ``passing`` collects the robot's y while it is beside ``other`` (|x − x_other| < 0.5).
+    """
     x, y, yaw, dt = 2.0, 10.0, 0.0, 0.1
     pts = _flat_scan()
     closest = math.inf
@@ -55,14 +58,18 @@ def _drive(a: RobotAgent, goal: tuple[float, float], other: np.ndarray, seconds:
         x += (cmd.vx * math.cos(yaw) - cmd.vy * math.sin(yaw)) * dt
         y += (cmd.vx * math.sin(yaw) + cmd.vy * math.cos(yaw)) * dt
         closest = min(closest, math.hypot(x - other[0], y - other[1]))
+        if passing is not None and abs(x - other[0]) < 0.5:
+            passing.append(y)
     return False, closest
 
 
 def test_robot_in_the_way_is_passed_by_a_detour() -> None:
     a = _agent()
-    arrived, closest = _drive(a, (16.0, 10.0), np.array([8.0, 10.0]), 60.0)
+    beside: list[float] = []
+    arrived, closest = _drive(a, (16.0, 10.0), np.array([8.0, 10.0]), 60.0, beside)
     assert arrived and a.detours >= 1
     assert closest >= 0.8  # went round it, not through it
+    assert beside and max(beside) < 10.0  # on its right (heading +x, right is -y): keep right
 
 
 def test_without_detours_the_robot_waits_behind_the_other(monkeypatch: pytest.MonkeyPatch) -> None:
