@@ -117,6 +117,8 @@ def add_subcommands(sub) -> None:
     e.add_argument("--no-record", action="store_true")
     e.add_argument("--quiet", action="store_true")
     e.add_argument("--stop-at-coverage", type=_fraction, metavar="F")
+    e.add_argument("--planner", choices=PLANNERS, default="nearest",
+                   help="task allocation (default: nearest frontier)")
     e.set_defaults(fn=cmd_explore)
 
     m = sub.add_parser("missions", help="list the missions that ship")
@@ -324,7 +326,7 @@ def cmd_explore(args: argparse.Namespace) -> int:
     scn = base.model_copy(update={
         "name": f"explore-{args.world}", "seed": args.seed, "team": team,
         "world": base.world.model_copy(update={"generator": args.world}),
-        "planner": base.planner.model_copy(update={"name": "nearest"}),
+        "planner": base.planner.model_copy(update={"name": args.planner}),
     })
     if args.world != "lunar":
         # The desert world is centred on the origin: start the team there.

@@ -957,7 +957,9 @@ class Mission:
             },
             "reliability": reliability,
             "faults": self.faults.history,
-            "timing": self.runner.timers.fractions(),
+            # Every part of the loop named, also those that did not run (recording off).
+            "timing": {**dict.fromkeys(("physics", "control", "sensing", "mapping", "planning",
+                                        "recording"), 0.0), **self.runner.timers.fractions()},
             "events": len(self.events),
         }
 

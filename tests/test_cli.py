@@ -147,3 +147,29 @@ def test_drive_with_a_schedule_succeeds(tmp_path, capsys) -> None:
     assert summary["robot"] == "husky" and summary["fell_at"] is None
     # 1 s straight at up to 0.5 m/s, then 1 s arcing: it went somewhere, not too far.
     assert 0.3 < summary["distance_m"] < 1.1
+
+
+def test_explore_writes_the_coverage_and_the_loop_split(tmp_path, capsys) -> None:
+    # A short exploration in physics: the summary carries the figures the perception issue
+    # names (coverage curve, t95, sweep bound, timing split) and the robots map something.
+    out = tmp_path / "ex"
+    rc = main(["explore", "--robots", "spot,anymal", "--duration", "30", "--out", str(out),
+               "--no-record", "--quiet"])
+    assert rc == 0
+    s = json.loads((out / "summary.json").read_text())
+    cov = s["coverage"]
+    assert cov["area_m2"] > 2000 and cov["sweep_bound_s"] > 0 and "t95_s" in cov
+    assert cov["curve"][-1][1] > 0.02  # 30 s of two robots walking map a few percent
+    assert all(cov["curve"][i][1] <= cov["curve"][i + 1][1] for i in range(len(cov["curve"]) - 1))
+    split = s["timing"]
+    for key in ("physics", "control", "sensing", "mapping", "planning", "recording"):
+        assert 0.0 <= split[key] <= 1.0
+    assert sum(split.values()) == pytest.approx(1.0, abs=0.05)
+    assert set(s["robots"]) == {"spot", "anymal"}
+
+
+def test_explore_rejects_an_unknown_robot(tmp_path, capsys) -> None:
+    rc = main(["explore", "--robots", "spot,wall-e", "--duration", "5", "--out", str(tmp_path / "x")])
+    err = capsys.readouterr().err.strip()
+    assert rc == USAGE_ERROR and "--robots" in err and "wall-e" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "x").exists()
