@@ -396,10 +396,12 @@ class TaskNode:
                 continue
             if len(self._reserved) >= self.cfg.max_reserved:
                 return
+            if t.kind not in self.profile.type_utility:
+                self._orphans.discard(tid)  # not ours to do: others may
+                continue
             u = self._utility_now(t)
             if not math.isfinite(u):
-                self._orphans.discard(tid)  # we cannot do it (kind, reach): others may
-                continue
+                continue  # out of reach on our map for now (unknown ground): try again later
             if self.db.claim(tid, u, now, self.cfg.lease_s):
                 self._reserved.append(tid)
                 self.takeovers += 1

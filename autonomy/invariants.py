@@ -4,7 +4,10 @@ It is fed, online, what happened — task creations, replica snapshots, executio
 deaths — and keeps only what each check needs (the last snapshot per replica, not the whole
 history), so a 4-hour mission costs little memory. At the end it reports:
 
-* ``lost``: tasks some writer created that a live replica lacks after convergence;
+* ``lost``: tasks some writer created that a live replica lacks after convergence — except
+  those no live replica ever got because their writer died (or was wiped by a reboot)
+  before sending them: they are counted apart as ``unsynced_at_loss`` (the information
+  died with the robot; no protocol can recover it);
 * ``unexpected``: tasks a replica holds that no authorized writer created;
 * ``regressed``: a task's life moving backward in some replica (done → live, a version or
   re-open epoch going down) — only explicit, versioned re-opens may go back to open;
@@ -12,7 +15,8 @@ history), so a 4-hour mission costs little memory. At the end it reports:
 * ``done_twice``: tasks two robots completed (both worked them during a partition);
 * ``converge_s``: sim time from the last heal until all live replicas were equal;
 * ``realloc_s``: the longest time from a robot's death until each task it had claimed was
-  claimed by another robot, completed or cancelled;
+  claimed by another robot, completed or cancelled, in every live *worker* replica (a
+  relay such as mission control, behind a narrow link, is not the one to take work over);
 * ``duplicated_work_s``: seconds robots spent executing a task that another robot
   completed.
 """
@@ -36,7 +40,10 @@ class InvariantChecker:
     """
 
     authorized: set[str]
+    #: Replicas whose view decides reallocation (the robots); None: every replica.
+    workers: set[str] | None = None
     created: dict[str, str] = field(default_factory=dict)  # task id -> creator
+    wiped: set[str] = field(default_factory=set)  # writers whose memory was lost (reboot)
     last: dict[str, dict[str, _State]] = field(default_factory=dict)
     regressions: list[tuple[float, str, str, str]] = field(default_factory=list)
     unexpected_ids: set[str] = field(default_factory=set)
@@ -124,26 +131,37 @@ class InvariantChecker:
         self._check_dead(t, states)
 
     def _check_dead(self, t: float, states: dict[str, dict[str, _State]]) -> None:
-        # Dead robots' claims: moved on once every live replica shows another owner or an end.
+        # Dead robots' claims: moved on once every live worker shows another owner or an end.
+        if self.workers is not None:
+            states = {rid: st for rid, st in states.items() if rid in self.workers}
         for tid, (robot, td) in list(self.dead_claims.items()):
             views = [s.get(tid) for s in states.values()]
             if views and all(v is not None and (v[0] != 0 or (v[3] and v[3] != robot)) for v in views):
                 self.realloc_times.append(t - td)
                 del self.dead_claims[tid]
 
-    def forget(self, replica_id: str) -> None:
-        """Stop reading a replica (its robot died or rebooted with a wiped database)."""
+    def forget(self, replica_id: str, wiped: bool = False) -> None:
+        """Stop reading a replica (its robot died or rebooted; ``wiped``: its database and
+        unsent creations are gone)."""
         self.last.pop(replica_id, None)
+        if wiped:
+            self.wiped.add(replica_id)
 
     # ------------------------------------------------------------------ verdict
 
     def report(self, end_t: float) -> dict:
         """The checks' results (see the module docstring)."""
         live = list(self.last.values())
-        lost = 0
+        lost = unsynced = 0
+        gone = set(self.deaths) | self.wiped
         if live:
-            for tid in self.created:
-                if any(tid not in rep for rep in live):
+            for tid, writer in self.created.items():
+                held = [tid in rep for rep in live]
+                if all(held):
+                    continue
+                if writer in gone and not any(held):
+                    unsynced += 1  # died with its writer before anyone received it
+                else:
                     lost += 1
         double = 0
         all_ids = set().union(*[set(r) for r in live]) if live else set()
@@ -167,6 +185,7 @@ class InvariantChecker:
         pending_dead = [end_t - td for _, td in self.dead_claims.values()]
         return {
             "lost": lost,
+            "unsynced_at_loss": unsynced,
             "unexpected": len(self.unexpected_ids),
             "regressed": len(self.regressions),
             "double_owned": double,

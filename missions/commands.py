@@ -277,6 +277,8 @@ def cmd_chaos(args: argparse.Namespace) -> int:
             "seed": s,
             "faults": r.get("faults", []),
             "lost": rel.get("lost"),
+            "unsynced_at_loss": rel.get("unsynced_at_loss"),
+            "realloc_pending": rel.get("realloc_pending"),
             "unexpected": rel.get("unexpected"),
             "double_owned": rel.get("double_owned"),
             "done_twice": rel.get("done_twice"),
@@ -291,8 +293,8 @@ def cmd_chaos(args: argparse.Namespace) -> int:
             "crash": r.get("crash"),
             "coverage_final": r.get("coverage", {}).get("final"),
         })
-    keys = ("lost", "unexpected", "double_owned", "done_twice", "regressed", "crashes",
-            "rejected_messages")
+    keys = ("lost", "unsynced_at_loss", "unexpected", "double_owned", "done_twice", "regressed",
+            "crashes", "rejected_messages")
     totals = {k: sum(x[k] or 0 for x in runs) for k in keys}
     conv = [x["converge_s"] for x in runs if x["converge_s"] is not None]
     real = [x["realloc_s"] for x in runs if x["realloc_s"] is not None]

@@ -219,7 +219,7 @@ class Mission:
         self._build_intruders()
         self.instruments = Instruments(world, stream(scn.seed, "instruments"), scn.science.xrf_noise)
         self.camera: ContextCamera | None = None
-        self.checker = InvariantChecker(set(self.keys_ids))
+        self.checker = InvariantChecker(set(self.keys_ids), workers={r.name for r in scn.team})
         self.faults = FaultInjector(scn.faults, self.net, stream(scn.seed, "faults"), {
             "kill": self._kill, "damage": self._damage, "battery": self._battery_fault,
             "lidar": self._lidar_fault, "reboot": self._reboot, "log": self._log_fault,
@@ -426,7 +426,7 @@ class Mission:
 
     def _reboot(self, name: str, wipe: bool) -> None:
         r = self._runtime(name)
-        self.checker.forget(name)
+        self.checker.forget(name, wiped=wipe)
         r.agent.reboot(r.agent.node.transport, self.keyring, set(self.keys_ids), wipe)
 
     def _log_fault(self, text: str) -> None:

@@ -96,3 +96,30 @@ def test_dead_claims_read_between_snapshots_give_the_takeover_time():
     assert not c.dead_claims
     rep = c.report(135.0)
     assert abs(rep["realloc_s"] - 30.4) < 1e-9 and rep["realloc_pending"] == 0
+
+
+def test_tasks_that_died_with_their_writer_are_not_lost_but_counted():
+    # spot created spot:1 (synced) and spot:2 (never sent) and died: spot:2 is in no live
+    # replica and cannot be, so it is "unsynced at loss", not lost; a task some live replica
+    # holds and another lacks is lost.
+    c = checker()
+    for tid in ("spot:1", "spot:2", "anymal:1"):
+        c.record_created(tid, tid.split(":")[0])
+    c.record_snapshot(10.0, {"spot": [T("spot:1"), T("spot:2"), T("mc:1")],
+                             "anymal": [T("spot:1"), T("anymal:1"), T("mc:1")],
+                             "husky": [T("spot:1"), T("mc:1")]})
+    c.record_death(12.0, "spot", [T("spot:1"), T("spot:2")])
+    c.forget("spot")
+    rep = c.report(20.0)
+    assert rep["unsynced_at_loss"] == 1
+    assert rep["lost"] == 1  # anymal:1 never reached husky
+
+
+def test_reallocation_is_judged_on_worker_replicas_only():
+    c = checker()
+    c.workers = {"spot", "husky"}
+    c.record_death(100.0, "anymal", [T("spot:1", owner="anymal")])
+    c.record_dead_claims(131.0, {"spot": [T("spot:1", owner="husky", version=3, epoch=1)],
+                                 "husky": [T("spot:1", owner="husky", version=3, epoch=1)],
+                                 "mc": [T("spot:1", owner="anymal")]})  # behind its narrow link
+    assert c.report(131.0)["realloc_s"] == 31.0
