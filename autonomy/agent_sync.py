@@ -442,9 +442,17 @@ class TaskNode:
                           self.others_max(now), self._current, locked, tuple(self._reserved))
         self._plan = self.planner.plan(ctx)
         first = self._plan.first()
-        # Nothing feasible although work is left: the battery reserve rules every task out,
-        # so charge now even above ``recharge_below`` (else the robot would idle forever).
-        self._stranded = first is None and self._work_left()
+        # Nothing feasible although work is left: if the battery reserve is what rules every
+        # task out, charge now even above ``recharge_below`` (else the robot would idle for
+        # ever). Checked by planning once more on a full battery: work that is out of reach
+        # for other reasons (unreachable on the map) must not send the robot home — in the
+        # 4 h ESRIC run that loop completed ~2000 empty recharges per robot.
+        self._stranded = False
+        if first is None and self._work_left():
+            full = EstState(self._state.x, self._state.y, 1.0, self._state.health, now)
+            self._stranded = self.planner.plan(PlanContext(
+                self.db, self.profile, full, now, self.consumption.per_m, self.others_max(now),
+                self._current, locked, tuple(self._reserved))).first() is not None
         if first is not None and first.task_id != self._current:
             if self._current is not None:
                 self.give_up(self._current)

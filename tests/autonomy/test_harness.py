@@ -155,3 +155,42 @@ def test_duplicated_work_is_measured_under_blackouts() -> None:
     unco = run(esric_scenario(4, "uncoordinated", blackouts=True))
     paper = run(esric_scenario(4, "paper", blackouts=True))
     assert unco.duplicated_work_s > paper.duplicated_work_s
+
+
+class _NothingReachable:
+    """A path provider for which every goal is unreachable (walled in on the map)."""
+
+    def distances(self, start_xy, goals_xy):
+        import numpy as np
+
+        return np.full(len(np.asarray(goals_xy).reshape(-1, 2)), np.inf)
+
+
+def test_unreachable_work_does_not_send_a_robot_home_to_charge_again_and_again() -> None:
+    # Work is left but out of reach (not the battery's fault): no recharge task. With the
+    # battery as the reason (a far task the reserve rules out) a recharge task is created.
+    import numpy as np
+
+    from autonomy.agent_sync import RobotState, TaskNode
+    from autonomy.network import SimNetwork
+    from autonomy.planner import PaperPlanner
+    from autonomy.utility import RobotProfile
+
+    def node(path, battery_per_m):
+        net = SimNetwork(LinkParams(), np.random.default_rng(0))
+        prof = RobotProfile("a", {"exploration": 10.0, "recharge": 0.0}, battery_per_m=battery_per_m)
+        n = TaskNode("a", prof, PaperPlanner(path=path), net.add_node("a", (0.0, 0.0)),
+                     NodeConfig(plan_period_s=1.0))
+        n.create_task("exploration", (40.0, 0.0))
+        return n
+
+    walled = node(_NothingReachable(), 1e-3)
+    for k in range(10):
+        walled.tick(float(k), RobotState(0.0, 0.0, battery=0.9))
+    assert not [t for t in walled.db.tasks if t.kind == "recharge"]
+    # 40 m there and back needs 0.8 of a battery: feasible full, not at 0.5 (above the
+    # ordinary recharge threshold of 0.3).
+    drained = node(None, 0.01)
+    for k in range(3):
+        drained.tick(float(k), RobotState(0.0, 0.0, battery=0.5))
+    assert [t for t in drained.db.tasks if t.kind == "recharge"]
