@@ -15,8 +15,11 @@ history), so a 4-hour mission costs little memory. At the end it reports:
 * ``done_twice``: tasks two robots completed (both worked them during a partition);
 * ``converge_s``: sim time from the last heal until all live replicas were equal;
 * ``realloc_s``: the longest time from a robot's death until each task it had claimed was
-  claimed by another robot, completed or cancelled, in every live *worker* replica (a
-  relay such as mission control, behind a narrow link, is not the one to take work over);
+  taken over — claimed by another robot, completed or cancelled — in some live *worker*
+  replica (the taker's); ``realloc_all_s``: until every live worker shows it (an isolated
+  robot learns at the heal); a relay such as mission control is not a worker. Claims no
+  live worker had heard of when the robot died are counted apart
+  (``claims_unsynced_at_loss``): for the team those tasks were simply open;
 * ``duplicated_work_s``: seconds robots spent executing a task that another robot
   completed.
 """
@@ -53,6 +56,8 @@ class InvariantChecker:
     deaths: dict[str, float] = field(default_factory=dict)
     dead_claims: dict[str, tuple[str, float]] = field(default_factory=dict)  # task -> (robot, t)
     realloc_times: list[float] = field(default_factory=list)
+    realloc_first: dict[str, float] = field(default_factory=dict)  # task -> first takeover delay
+    claims_unsynced: int = 0
     converged_at: float | None = None
     _hash_times: list[tuple[float, bool]] = field(default_factory=list)
 
@@ -76,11 +81,28 @@ class InvariantChecker:
         self.heals.append(t)
         self.converged_at = None
 
-    def record_death(self, t: float, robot: str, replica: Iterable[Task]) -> None:
-        """A robot died; the tasks its own replica says it had claimed must move on."""
+    def record_death(self, t: float, robot: str, replica: Iterable[Task],
+                     live: dict[str, Iterable[Task]] | None = None) -> None:
+        """A robot died; the tasks its own replica says it had claimed must move on.
+
+        Args:
+            t: Sim time of the death.
+            robot: The robot.
+            replica: Its own replica at death.
+            live: The other replicas at that moment; a claim none of the live workers holds
+                never reached the team (counted in ``claims_unsynced_at_loss``).
+        """
         self.deaths[robot] = t
+        known: set[str] | None = None
+        if live is not None:
+            known = {tk.id for rid, tasks in live.items()
+                     if rid != robot and (self.workers is None or rid in self.workers)
+                     for tk in tasks if tk.stage == Stage.LIVE and tk.owner == robot}
         for task in replica:
             if task.stage == Stage.LIVE and task.owner == robot:
+                if known is not None and task.id not in known:
+                    self.claims_unsynced += 1
+                    continue
                 self.dead_claims[task.id] = (robot, t)
 
     def record_snapshot(self, t: float, replicas: dict[str, Iterable[Task]]) -> None:
@@ -136,7 +158,10 @@ class InvariantChecker:
             states = {rid: st for rid, st in states.items() if rid in self.workers}
         for tid, (robot, td) in list(self.dead_claims.items()):
             views = [s.get(tid) for s in states.values()]
-            if views and all(v is not None and (v[0] != 0 or (v[3] and v[3] != robot)) for v in views):
+            moved = [v is not None and (v[0] != 0 or bool(v[3] and v[3] != robot)) for v in views]
+            if any(moved) and tid not in self.realloc_first:
+                self.realloc_first[tid] = t - td
+            if views and all(moved):
                 self.realloc_times.append(t - td)
                 del self.dead_claims[tid]
 
@@ -191,10 +216,17 @@ class InvariantChecker:
             "double_owned": double,
             "done_twice": done_twice,
             "converge_s": converge,
-            "realloc_s": max(self.realloc_times + pending_dead) if (self.realloc_times or pending_dead) else None,
+            "realloc_s": _max_or_none(list(self.realloc_first.values()) + [
+                end_t - td for tid, (_r, td) in self.dead_claims.items() if tid not in self.realloc_first]),
+            "realloc_all_s": _max_or_none(self.realloc_times + pending_dead),
             "realloc_pending": len(self.dead_claims),
+            "claims_unsynced_at_loss": self.claims_unsynced,
             "duplicated_work_s": round(dup, 2),
             "regressions": [
                 {"t": t, "replica": r, "task": tid, "what": w} for t, r, tid, w in self.regressions[:20]
             ],
         }
+
+
+def _max_or_none(values: list[float]) -> float | None:
+    return max(values) if values else None

@@ -279,6 +279,8 @@ def cmd_chaos(args: argparse.Namespace) -> int:
             "lost": rel.get("lost"),
             "unsynced_at_loss": rel.get("unsynced_at_loss"),
             "realloc_pending": rel.get("realloc_pending"),
+            "realloc_all_s": rel.get("realloc_all_s"),
+            "claims_unsynced_at_loss": rel.get("claims_unsynced_at_loss"),
             "unexpected": rel.get("unexpected"),
             "double_owned": rel.get("double_owned"),
             "done_twice": rel.get("done_twice"),

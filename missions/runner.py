@@ -400,7 +400,8 @@ class Mission:
         self.net.down.add(name)
         h = self.scene.robot(name)
         h.controller.set_goal(0.0, 0.0, 0.0)
-        self.checker.record_death(self.runner.time, name, list(r.agent.node.db.tasks))
+        self.checker.record_death(self.runner.time, name, list(r.agent.node.db.tasks),
+                                  live={k: v for k, v in self._replicas().items() if k != name})
         self.checker.forget(name)
 
     def _damage(self, name: str, severity: float) -> None:

@@ -123,3 +123,27 @@ def test_reallocation_is_judged_on_worker_replicas_only():
                                  "husky": [T("spot:1", owner="husky", version=3, epoch=1)],
                                  "mc": [T("spot:1", owner="anymal")]})  # behind its narrow link
     assert c.report(131.0)["realloc_s"] == 31.0
+
+
+def test_takeover_time_is_the_first_worker_claim_and_all_agree_is_reported_too():
+    c = checker()
+    c.workers = {"spot", "husky"}
+    c.record_death(100.0, "anymal", [T("spot:1", owner="anymal")],
+                   live={"spot": [T("spot:1", owner="anymal")], "husky": [T("spot:1", owner="anymal")]})
+    # husky takes it over at 131 s; spot, isolated, learns at 170 s.
+    c.record_dead_claims(131.0, {"spot": [T("spot:1", owner="anymal")],
+                                 "husky": [T("spot:1", owner="husky", version=3, epoch=1)]})
+    c.record_dead_claims(170.0, {"spot": [T("spot:1", owner="husky", version=3, epoch=1)],
+                                 "husky": [T("spot:1", owner="husky", version=3, epoch=1)]})
+    rep = c.report(180.0)
+    assert rep["realloc_s"] == 31.0 and rep["realloc_all_s"] == 70.0
+    assert rep["claims_unsynced_at_loss"] == 0
+
+
+def test_a_claim_the_team_never_heard_of_is_not_a_pending_reallocation():
+    c = checker()
+    c.workers = {"spot"}
+    c.record_death(100.0, "anymal", [T("spot:1", owner="anymal")], live={"spot": [T("spot:1")]})
+    rep = c.report(500.0)
+    assert rep["claims_unsynced_at_loss"] == 1 and rep["realloc_pending"] == 0
+    assert rep["realloc_s"] is None
