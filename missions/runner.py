@@ -460,37 +460,33 @@ class Mission:
             run.every("recording", 0.5, self._record_fast)
             run.every("recording", 5.0, self._record_slow, phase=1.0)
 
-    def _sense(self, r: _RobotRuntime, t: float) -> None:
-        if not r.alive or r.lidar_mode == "lidar_dropout":
-            return
+    def _scan(self, r: _RobotRuntime, sensor: Lidar, t: float):
+        """One scan of ``sensor`` from ``r``'s lidar mount; other robots are in the scene."""
         d = self.scene.data
         h = self.scene.robot(r.name)
         rot = d.xmat[h.base_body].reshape(3, 3)
         mount = h.capabilities.lidar
         origin, srot = pose_from_mount(d.xpos[h.base_body], rot, mount.pos, mount.pitch)
         others = [Sphere(tuple(d.xpos[o.base_body]), 0.45) for o in self.scene.robots if o is not h]
-        scan = r.lidar.scan(origin, srot, self.lidar_rng, t, spheres=others)
+        scan = sensor.scan(origin, srot, self.lidar_rng, t, spheres=others)
         # Other robots' returns stay out of the map: a real stack tracks and filters them.
         # Scans queue up until the robot's next mapping cycle (each keeps its own origin, as
         # the mapping range is measured from where the scan was taken).
         r.pending_scans.append((scan.points_except(KIND_DYNAMIC), scan.origin))
         self._track_movers(r, scan)
-        self._last_scan[r.name] = scan
+        return scan
+
+    def _sense(self, r: _RobotRuntime, t: float) -> None:
+        if not r.alive or r.lidar_mode == "lidar_dropout":
+            return
+        self._last_scan[r.name] = self._scan(r, r.lidar, t)
 
     def _sense_near(self, r: _RobotRuntime, t: float) -> None:
         """The body's depth cameras: the ground right around the feet, where the spinning
         lidar is blind (its lowest beam reaches the ground ~2 m out), at their own rate."""
         if not r.alive or r.near is None or r.lidar_mode is not None:
             return
-        d = self.scene.data
-        h = self.scene.robot(r.name)
-        rot = d.xmat[h.base_body].reshape(3, 3)
-        mount = h.capabilities.lidar
-        origin, srot = pose_from_mount(d.xpos[h.base_body], rot, mount.pos, mount.pitch)
-        others = [Sphere(tuple(d.xpos[o.base_body]), 0.45) for o in self.scene.robots if o is not h]
-        near = r.near.scan(origin, srot, self.lidar_rng, t, spheres=others)
-        r.pending_scans.append((near.points_except(KIND_DYNAMIC), near.origin))
-        self._track_movers(r, near)
+        self._scan(r, r.near, t)
 
     @staticmethod
     def _track_movers(r: _RobotRuntime, scan) -> None:
