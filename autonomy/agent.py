@@ -819,21 +819,22 @@ class RobotAgent:
         logic (give-up after no progress) takes over.
         """
         self._held_since = None
-        keep = np.array([[float(other[0]), float(other[1]), MOVER_KEEP_OUT_M]])
-        if math.hypot(goal[0] - other[0], goal[1] - other[1]) < MOVER_KEEP_OUT_M:
+        o = np.asarray(other, dtype=np.float64)
+        g = np.asarray(goal, dtype=np.float64)
+        if math.hypot(*(g - o)) < MOVER_KEEP_OUT_M:
             return  # the goal is where the other robot stands: nothing to go round
+        keep = np.array([[o[0], o[1], MOVER_KEEP_OUT_M]])
         # Keep right: a second disc closes the passage on our left of the other robot, so
         # two robots detouring round each other at once pass on opposite sides (each on its
         # right) instead of picking the same gap. Without a way on the right, either side.
-        u = (np.asarray(other, float) - xy) / max(float(np.hypot(*(np.asarray(other, float) - xy))), 1e-6)
-        left = np.array([-u[1], u[0]])
-        keep_right = np.vstack([keep, [*(np.asarray(other, float) + 1.2 * left), 0.9]])
+        u = (o - xy) / max(float(np.hypot(*(o - xy))), 1e-6)
+        keep_right = np.vstack([keep, [*(o + 1.2 * np.array([-u[1], u[0]])), 0.9]])
         self.detours += 1
-        path = self.path_cost.plan(xy, np.asarray(goal, float), keep_out=keep_right)
+        path = self.path_cost.plan(xy, g, keep_out=keep_right)
         if path is not None:
             keep = keep_right
         else:
-            path = self.path_cost.plan(xy, np.asarray(goal, float), keep_out=keep)
+            path = self.path_cost.plan(xy, g, keep_out=keep)
         if path is None:
             return
         self.follower.update_path(path)

@@ -28,7 +28,7 @@ from __future__ import annotations
 import logging
 import math
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -449,10 +449,8 @@ class TaskNode:
         # 4 h ESRIC run that loop completed ~2000 empty recharges per robot.
         self._stranded = False
         if first is None and self._work_left():
-            full = EstState(self._state.x, self._state.y, 1.0, self._state.health, now)
-            self._stranded = self.planner.plan(PlanContext(
-                self.db, self.profile, full, now, self.consumption.per_m, self.others_max(now),
-                self._current, locked, tuple(self._reserved))).first() is not None
+            full = replace(ctx, state=EstState(ctx.state.x, ctx.state.y, 1.0, ctx.state.health, now))
+            self._stranded = self.planner.plan(full).first() is not None
         if first is not None and first.task_id != self._current:
             if self._current is not None:
                 self.give_up(self._current)

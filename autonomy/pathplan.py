@@ -125,24 +125,8 @@ def _structure(ny: int, nx: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
     return indptr, nbr.ravel(), length, valid.ravel()
 
 
-#: Graphs of the last few cost grids: (the array, a copy of its values, resolution, graph).
-#: A robot runs several Dijkstras on one coarse grid between rebuilds; the copy makes a hit
-#: safe even if a caller edited the array in place since.
-_GRAPHS: list[tuple[np.ndarray, np.ndarray, float, sp.csr_matrix]] = []
-
-
 def grid_graph(cost: np.ndarray, res: float) -> sp.csr_matrix:
     """The weighted 8-connected graph of a cost grid (refused cells: infinite edges)."""
-    for arr, values, r, g in _GRAPHS:
-        if arr is cost and r == res and np.array_equal(values, cost, equal_nan=True):
-            return g
-    g = _build_graph(cost, res)
-    _GRAPHS.insert(0, (cost, cost.copy(), res, g))
-    del _GRAPHS[8:]
-    return g
-
-
-def _build_graph(cost: np.ndarray, res: float) -> sp.csr_matrix:
     ny, nx = cost.shape
     indptr, indices, length, valid = _structure(ny, nx)
     c = cost.ravel()
@@ -228,11 +212,19 @@ class DistanceField:
         return self.spec.center_of(chain // nx, chain % nx)
 
 
-def distance_field(cost: np.ndarray, spec: GridSpec, start_xy: np.ndarray) -> DistanceField:
+def distance_field(cost: np.ndarray, spec: GridSpec, start_xy: np.ndarray,
+                   graph: sp.csr_matrix | None = None) -> DistanceField:
     """Dijkstra from the cell holding ``start_xy`` over a cost grid.
 
     The start cell itself is always enterable (a robot standing in an inflated margin must
     still be able to leave it).
+
+    Args:
+        cost: The cost grid.
+        spec: Its geometry.
+        start_xy: Start (2,).
+        graph: ``grid_graph(cost, spec.resolution)`` if the caller keeps it (several fields
+            on one grid); unused when the start must be made enterable.
     """
     start = np.asarray(start_xy, dtype=np.float64).reshape(2)
     iy, ix = spec.cell_of(start[None])
@@ -249,7 +241,8 @@ def distance_field(cost: np.ndarray, spec: GridSpec, start_xy: np.ndarray) -> Di
         sub = c[win]
         sub[~np.isfinite(sub)] = ESCAPE_COST
         c[sy, sx] = min(c[sy, sx], 1.0)
-    graph = grid_graph(c, spec.resolution)
+    if graph is None or c is not cost:
+        graph = grid_graph(c, spec.resolution)
     dist, pred = dijkstra(graph, directed=True, indices=sy * nx + sx, return_predecessors=True)
     return DistanceField(spec, start, dist.reshape(ny, nx), pred, c)
 
@@ -335,6 +328,8 @@ class GridPathCost:
         self._cost_version = -1
         self._fine: np.ndarray | None = None
         self._coarse: tuple[np.ndarray, GridSpec] | None = None
+        #: The coarse grid's graph, built once per rebuild and shared by its distance fields.
+        self._coarse_graph: sp.csr_matrix | None = None
         self._fields: dict[tuple[int, int], DistanceField] = {}
         #: Dijkstra runs so far (for budgets and tests).
         self.n_fields = 0
@@ -343,6 +338,7 @@ class GridPathCost:
         if self._cost_version != self.gmap.version:
             self._fine = traversal_cost(self.gmap, self.config, self.allowed)
             self._coarse = coarsen(self._fine, self.gmap.spec, self.factor)
+            self._coarse_graph = None
             self._fields.clear()
             self._cost_version = self.gmap.version
 
@@ -364,7 +360,9 @@ class GridPathCost:
         if f is None:
             if len(self._fields) >= 4:
                 self._fields.pop(next(iter(self._fields)))
-            f = distance_field(cost, spec, start_xy)
+            if self._coarse_graph is None:
+                self._coarse_graph = grid_graph(cost, spec.resolution)
+            f = distance_field(cost, spec, start_xy, self._coarse_graph)
             self._fields[key] = f
             self.n_fields += 1
         return f

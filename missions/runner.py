@@ -610,7 +610,10 @@ class Mission:
             intruder.tick(t)
         self.net.advance(t)
         if self.checker.dead_claims:
-            self.checker.record_dead_claims(t, self._replicas())
+            # Only the dead robots' claimed tasks, not whole replicas, ten times a second.
+            want = list(self.checker.dead_claims)
+            self.checker.record_dead_claims(t, {rid: [tk for tid in want if (tk := db.get(tid))]
+                                                for rid, db in self._replica_dbs().items()})
 
     def _bookkeep(self, t: float) -> None:
         d, m = self.scene.data, self.scene.model
@@ -681,10 +684,14 @@ class Mission:
         union = int((count >= 1).sum())
         return round(float((count >= 2).sum()) / union, 4) if union else None
 
+    def _replica_dbs(self) -> dict:
+        """Every live replica: the robots' and mission control's."""
+        dbs = {r.name: r.agent.node.db for r in self.rt if r.alive}
+        dbs[MC] = self.mc.db
+        return dbs
+
     def _replicas(self) -> dict[str, list]:
-        reps = {r.name: list(r.agent.node.db.tasks) for r in self.rt if r.alive}
-        reps[MC] = list(self.mc.db.tasks)
-        return reps
+        return {rid: list(db.tasks) for rid, db in self._replica_dbs().items()}
 
     def _metrics(self, t: float) -> None:
         masks = []
