@@ -50,6 +50,10 @@ class PlanConfig:
         window_margin: Margin around start and goal of the fine planning window, metres.
         goal_tolerance: A goal counts as reached from any traversable cell this close, the
             remaining straight-line gap added (tasks sit *at* rocks, which are obstacles).
+        blocked_goal_tolerance: The same for a goal whose own cell is refused (it lies on
+            or beside an obstacle): a rock's task is approached to a stand-off outside the
+            rock and its inflation ring, which a large rock puts beyond ``goal_tolerance``
+            (the rock-candidate behaviour stands 1.5–2.5 m off, the Husky's arm ≈ 1 m).
     """
 
     unknown_cost: float = 2.0
@@ -57,6 +61,7 @@ class PlanConfig:
     coarse_resolution: float = 0.5
     window_margin: float = 6.0
     goal_tolerance: float = 0.6
+    blocked_goal_tolerance: float = 1.5
 
 
 def traversal_cost(gmap: GridMap, config: PlanConfig, allowed: np.ndarray | None = None) -> np.ndarray:
@@ -153,18 +158,39 @@ class DistanceField:
     pred: np.ndarray
     cost: np.ndarray
 
-    def lookup(self, goals_xy: np.ndarray, tolerance: float = 0.0) -> np.ndarray:
+    def lookup(self, goals_xy: np.ndarray, tolerance: float = 0.0,
+               blocked_tolerance: float | None = None) -> np.ndarray:
         """Cost to each goal, ``inf`` when unreachable; never below the straight-line distance.
 
         Args:
             goals_xy: (N, 2) world points.
             tolerance: Accept any reachable cell within this distance of a goal, adding the
                 straight-line gap.
+            blocked_tolerance: A wider tolerance for goals whose own cell is refused (on an
+                obstacle); None: ``tolerance`` for every goal.
         """
         goals = np.asarray(goals_xy, dtype=np.float64).reshape(-1, 2)
         iy, ix = self.spec.cell_of(goals)
+        best = self._nearest(goals, iy, ix, np.full(len(goals), tolerance))
+        if blocked_tolerance is not None and blocked_tolerance > tolerance:
+            ny, nx = self.spec.shape
+            inside = (iy >= 0) & (iy < ny) & (ix >= 0) & (ix < nx)
+            on_block = np.zeros(len(goals), bool)
+            on_block[inside] = np.isinf(self.cost[iy[inside], ix[inside]])
+            wide = on_block & np.isinf(best)
+            if wide.any():
+                best[wide] = self._nearest(goals[wide], iy[wide], ix[wide],
+                                           np.full(int(wide.sum()), blocked_tolerance))
+        # Cell-centre quantization must not undercut the straight line: the task planner's
+        # Euclidean bound relies on path cost >= distance.
+        euclid = np.linalg.norm(goals - self.start, axis=1)
+        return np.where(np.isfinite(best), np.maximum(best, euclid), np.inf)
+
+    def _nearest(self, goals: np.ndarray, iy: np.ndarray, ix: np.ndarray,
+                 tolerance: np.ndarray) -> np.ndarray:
+        """Min over cells within each goal's tolerance of the cell's cost plus the gap."""
         res = self.spec.resolution
-        k = int(np.ceil(tolerance / res))
+        k = int(np.ceil(float(tolerance.max(initial=0.0)) / res))
         best = np.full(len(goals), np.inf)
         ny, nx = self.spec.shape
         for dy in range(-k, k + 1):
@@ -179,10 +205,7 @@ class DistanceField:
                 d = np.full(len(goals), np.inf)
                 d[ok] = self.dist[jy[ok], jx[ok]] + np.where(dy == 0 and dx == 0, 0.0, gap[ok])
                 best = np.minimum(best, d)
-        # Cell-centre quantization must not undercut the straight line: the task planner's
-        # Euclidean bound relies on path cost >= distance.
-        euclid = np.linalg.norm(goals - self.start, axis=1)
-        return np.where(np.isfinite(best), np.maximum(best, euclid), np.inf)
+        return best
 
     def path_to(self, goal_xy: np.ndarray, tolerance: float = 0.0) -> np.ndarray | None:
         """Cell-centre path (N, 2) from the start to the best cell for ``goal_xy``, or None."""
@@ -377,8 +400,8 @@ class GridPathCost:
         if len(goals) == 0:
             return np.zeros(0)
         f = self.field(start_xy)
-        tol = max(self.config.goal_tolerance, 0.0)
-        return f.lookup(goals, tol)
+        cfg = self.config
+        return f.lookup(goals, max(cfg.goal_tolerance, 0.0), cfg.blocked_goal_tolerance)
 
     def plan(self, start_xy: np.ndarray, goal_xy: np.ndarray,
              keep_out: np.ndarray | None = None) -> np.ndarray | None:

@@ -151,14 +151,17 @@ class FaultInjector:
             self._restore.append((end or now + 60.0, lambda r=f.robot: h["lidar"](r, None), text))
         elif f.kind == "reboot":
             h["reboot"](f.robot, f.wipe)
-        elif f.kind == "partition":
-            groups = [set(g) for g in (f.groups or [])]
-            self.links.partitions.append((now, end or now + 60.0, groups))
-        elif f.kind == "isolate":
-            self.links.isolated.append((now, end or now + 60.0, f.robot))
-        elif f.kind == "blackout_storm":
+        elif f.kind in ("partition", "isolate", "blackout_storm"):
+            # The link filter reads these windows itself; the restore entry only logs the
+            # heal, so the event log shows when the team could talk again.
             e = end or now + 60.0
-            self.links.storms.append((now, e, storm_windows(self.rng, now, e)))
+            if f.kind == "partition":
+                self.links.partitions.append((now, e, [set(g) for g in (f.groups or [])]))
+            elif f.kind == "isolate":
+                self.links.isolated.append((now, e, f.robot))
+            else:
+                self.links.storms.append((now, e, storm_windows(self.rng, now, e)))
+            self._restore.append((e, lambda: None, text))
         elif f.kind in ("extra_delay", "bandwidth_collapse", "duplication"):
             self._degrade(f, now, end or now + 60.0, text)
 

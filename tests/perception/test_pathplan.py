@@ -88,10 +88,15 @@ def test_untraversable_cells_are_refused_and_unknown_costs_more() -> None:
     cost = np.ones((40, 40), np.float32)
     cost[:, 20] = np.inf  # a wall across the map
     gmap = _map(cost)
-    provider = GridPathCost(gmap, PlanConfig(goal_tolerance=0.0))
+    provider = GridPathCost(gmap, PlanConfig(goal_tolerance=0.0, blocked_goal_tolerance=0.0))
     assert np.isinf(provider.distances([1.0, 4.0], np.array([[7.0, 4.0]]))[0])
     assert provider.plan([1.0, 4.0], [7.0, 4.0]) is None
     assert np.isinf(provider.distances([1.0, 4.0], np.array([[4.1, 4.0]]))[0])  # on the wall
+    # A goal on the wall itself (a rock's task) is reached from its near side by default;
+    # one beyond the wall on free ground is still out of reach.
+    provider = GridPathCost(gmap, PlanConfig(goal_tolerance=0.0))
+    assert 3.1 <= provider.distances([1.0, 4.0], np.array([[4.1, 4.0]]))[0] <= 3.1 + 0.6
+    assert np.isinf(provider.distances([1.0, 4.0], np.array([[7.0, 4.0]]))[0])
 
     cost[3:9, 20] = np.nan  # a 1.2 m gap of unknown ground
     gmap = _map(cost)
@@ -204,3 +209,26 @@ def test_graph_cache_never_serves_a_grid_edited_in_place() -> None:
     cost[:, 10] = np.inf  # a wall, written into the same array
     c = distance_field(cost, spec, np.array([0.2, 0.2]))
     assert np.isinf(c.dist[:, 11:]).all() and np.isfinite(a.dist[:, 11:]).all()
+
+
+def test_goal_on_a_large_rock_is_reached_from_its_stand_off_only() -> None:
+    # A 1.2 m rock (plus inflation) covers every cell within the ordinary goal tolerance of
+    # its centre, where its rock task sits; the task is still reachable from the rock's edge
+    # (the behaviours stand off), at a cost no less than the straight line. A goal inside a
+    # closed wall ring on free ground gets no such allowance.
+    cost = np.ones((60, 60), np.float32)
+    yy, xx = np.mgrid[0:60, 0:60]
+    rock = np.hypot(yy - 30 + 0.5, xx - 30 + 0.5) * 0.2 < 0.6
+    cost[rock] = np.inf
+    gmap = _map(cost)
+    narrow = GridPathCost(gmap, PlanConfig(inflate_radius=0.3, blocked_goal_tolerance=0.0))
+    wide = GridPathCost(gmap, PlanConfig(inflate_radius=0.3, blocked_goal_tolerance=1.5))
+    start, goal = np.array([1.0, 6.0]), np.array([[6.0, 6.0]])
+    assert np.isinf(narrow.distances(start, goal)[0])
+    d = wide.distances(start, goal)[0]
+    assert 5.0 <= d <= 5.0 + 0.5  # to the stand-off ~1 m short, plus that gap
+    ring = np.ones((60, 60), np.float32)
+    r = np.hypot(yy - 30 + 0.5, xx - 30 + 0.5) * 0.2
+    ring[(r > 1.0) & (r < 2.4)] = np.inf  # a closed wall; the goal cell itself is free
+    inside = GridPathCost(_map(ring), PlanConfig(inflate_radius=0.0, blocked_goal_tolerance=1.5))
+    assert np.isinf(inside.distances(start, goal)[0])
