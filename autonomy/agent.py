@@ -40,8 +40,10 @@ from autonomy.tasks import Stage, Task
 from autonomy.utility import RobotProfile, Weights
 
 MAP_CHANNEL = "map"
-#: Most lateral acceleration (speed × yaw rate) the follower may ask for, m/s².
-LATERAL_ACCEL_MAX = 0.4
+#: Most lateral acceleration (speed × yaw rate) the follower may ask for, m/s². Spot fell
+#: turning at 1.5 m/s and ~1 rad/s (1.5 m/s²); 0.4 made explorers crawl through every
+#: correction (explore, seed 1: t95 523 s), 0.6 with the 2 m look-ahead below: 446 s, no fall.
+LATERAL_ACCEL_MAX = 0.6
 #: Other robots closer than this ahead are avoided, metres.
 AVOID_RANGE = 2.0
 #: Trying to move this long without 0.6 m of headway means stuck (s); the issue's floor
@@ -370,11 +372,14 @@ class RobotAgent:
             FollowerConfig(top_speed=cfg.top_speed, top_yaw_rate=cfg.top_yaw_rate)
         )
         # Exploration viewpoints need no precise stop: keep the speed up to the goal so the
-        # robot flows from one frontier to the next instead of braking at each.
+        # robot flows from one frontier to the next instead of braking at each. A 2 m
+        # look-ahead asks for a quarter of the curvature a 1 m one does for the same
+        # heading error (pure pursuit: κ = 2 sin α / L), so the lateral-acceleration cap
+        # no longer halves the speed on every small correction of the trot's drift.
         self.follower_fast = PathFollower(
             FollowerConfig(top_speed=cfg.top_speed, top_yaw_rate=cfg.top_yaw_rate,
                            slow_radius=0.2, goal_tolerance=1.0, turn_in_place=np.deg2rad(75),
-                           lookahead=1.0)
+                           lookahead=2.0)
         )
         self.follower = self.follower_precise
         origin, spacing, threshold = cfg.science

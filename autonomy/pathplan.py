@@ -188,7 +188,29 @@ class DistanceField:
 
     def _nearest(self, goals: np.ndarray, iy: np.ndarray, ix: np.ndarray,
                  tolerance: np.ndarray) -> np.ndarray:
-        """Min over cells within each goal's tolerance of the cell's cost plus the gap."""
+        """Min over cells within each goal's tolerance of the cell's cost plus the gap.
+
+        All goals × all offsets in one gather (the planner looks up hundreds of goals per
+        cycle); :meth:`_nearest_loop` is the per-offset reference it must equal exactly.
+        """
+        res = self.spec.resolution
+        k = int(np.ceil(float(tolerance.max(initial=0.0)) / res))
+        ny, nx = self.spec.shape
+        dy, dx = np.divmod(np.arange((2 * k + 1) ** 2), 2 * k + 1)
+        dy, dx = dy - k, dx - k
+        jy, jx = iy[:, None] + dy, ix[:, None] + dx
+        ok = (jy >= 0) & (jy < ny) & (jx >= 0) & (jx < nx)
+        centre = self.spec.center_of(jy, jx)
+        gap = np.linalg.norm(centre - goals[:, None, :], axis=-1)
+        own = (dy == 0) & (dx == 0)
+        ok &= (gap <= tolerance[:, None]) | own
+        d = np.full(ok.shape, np.inf)
+        d[ok] = self.dist[jy[ok], jx[ok]] + np.where(own, 0.0, gap)[ok]
+        return d.min(axis=1, initial=np.inf)
+
+    def _nearest_loop(self, goals: np.ndarray, iy: np.ndarray, ix: np.ndarray,
+                      tolerance: np.ndarray) -> np.ndarray:
+        """Reference for :meth:`_nearest`: one offset at a time (tests only)."""
         res = self.spec.resolution
         k = int(np.ceil(float(tolerance.max(initial=0.0)) / res))
         best = np.full(len(goals), np.inf)

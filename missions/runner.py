@@ -85,6 +85,17 @@ NEAR_FIELD = LidarPattern(channels=8, vfov=(math.radians(-65.0), math.radians(-2
                           rate_hz=2.0, range_noise=0.005, dropout=0.01)
 
 
+#: A sensor that moved less than this since its last scan (and turned less than
+#: ``STILL_TURN``), with no other robot within its range, would see the same static scene
+#: again: the scan is skipped, as mapping front ends gate their input on travel. A Husky
+#: grinding a rock, or an explorer idle once the arena is mapped, stands for minutes.
+STILL_MOVE_M = 0.03
+#: Largest change of any entry of the sensor's rotation matrix (≈ 1°) that counts as still.
+STILL_TURN = 0.015
+#: A still sensor scans again after this long anyway (s).
+STILL_MAX_AGE_S = 10.0
+
+
 def stream(seed: int, name: str) -> np.random.Generator:
     """An independent Generator for one named consumer of the scenario seed."""
     return np.random.default_rng(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, zlib.crc32(name.encode())]))
@@ -237,6 +248,9 @@ class Mission:
         self._mc_created_seen = 0
         self._obs: dict[str, Observation] = {}
         self._last_scan: dict = {}
+        self._scan_pose: dict[tuple[str, str], tuple[float, np.ndarray, np.ndarray, Lidar]] = {}
+        self.scans_taken = 0
+        self.scans_skipped = 0
         self.rec: Recorder | None = None
         if opt.record and opt.out_dir is not None:
             self.rec = Recorder(
@@ -460,14 +474,30 @@ class Mission:
             run.every("recording", 0.5, self._record_fast)
             run.every("recording", 5.0, self._record_slow, phase=1.0)
 
-    def _scan(self, r: _RobotRuntime, sensor: Lidar, t: float):
-        """One scan of ``sensor`` from ``r``'s lidar mount; other robots are in the scene."""
+    def _scan(self, r: _RobotRuntime, sensor: Lidar, t: float, which: str):
+        """One scan of ``sensor`` from ``r``'s lidar mount; other robots are in the scene.
+
+        Returns None (and scans nothing) when the sensor is still and no other robot is
+        within its range: the scene it would see is the one it saw (``STILL_MOVE_M``).
+        """
         d = self.scene.data
         h = self.scene.robot(r.name)
         rot = d.xmat[h.base_body].reshape(3, 3)
         mount = h.capabilities.lidar
         origin, srot = pose_from_mount(d.xpos[h.base_body], rot, mount.pos, mount.pitch)
         others = [Sphere(tuple(d.xpos[o.base_body]), 0.45) for o in self.scene.robots if o is not h]
+        key = (r.name, which)
+        last = self._scan_pose.get(key)
+        reach = sensor.pattern.max_range + 1.0
+        if (last is not None and last[3] is sensor and t - last[0] < STILL_MAX_AGE_S
+                and float(np.linalg.norm(origin - last[1])) < STILL_MOVE_M
+                and float(np.abs(srot - last[2]).max()) < STILL_TURN
+                and all(math.dist(o.center[:2], origin[:2]) > reach for o in others)):
+            self.scans_skipped += 1
+            r.movers = np.zeros((0, 2))  # nobody within range, so nobody to avoid
+            return None
+        self._scan_pose[key] = (t, origin.copy(), srot.copy(), sensor)
+        self.scans_taken += 1
         scan = sensor.scan(origin, srot, self.lidar_rng, t, spheres=others)
         # Other robots' returns stay out of the map: a real stack tracks and filters them.
         # Scans queue up until the robot's next mapping cycle (each keeps its own origin, as
@@ -479,14 +509,16 @@ class Mission:
     def _sense(self, r: _RobotRuntime, t: float) -> None:
         if not r.alive or r.lidar_mode == "lidar_dropout":
             return
-        self._last_scan[r.name] = self._scan(r, r.lidar, t)
+        scan = self._scan(r, r.lidar, t, "lidar")
+        if scan is not None:
+            self._last_scan[r.name] = scan
 
     def _sense_near(self, r: _RobotRuntime, t: float) -> None:
         """The body's depth cameras: the ground right around the feet, where the spinning
         lidar is blind (its lowest beam reaches the ground ~2 m out), at their own rate."""
         if not r.alive or r.near is None or r.lidar_mode is not None:
             return
-        self._scan(r, r.near, t)
+        self._scan(r, r.near, t, "near")
 
     @staticmethod
     def _track_movers(r: _RobotRuntime, scan) -> None:
@@ -965,6 +997,8 @@ class Mission:
             "timing": {**dict.fromkeys(("physics", "control", "sensing", "mapping", "planning",
                                         "recording"), 0.0), **self.runner.timers.fractions()},
             "events": len(self.events),
+            # Scans of still sensors with nobody in range are skipped (STILL_MOVE_M).
+            "sensing": {"scans": self.scans_taken, "scans_skipped_still": self.scans_skipped},
         }
 
     def _science(self, husky: _RobotRuntime | None) -> dict:

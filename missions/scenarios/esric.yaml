@@ -23,8 +23,9 @@ team:
     lidar: {rate_hz: 1.0}     # mapping lidar: 1 Hz maps a 5 m swath at 1.6 m/s; the body cameras run at 2 Hz
     start: {x: 8.5, y: 4.5, yaw: 0.0}
     weights: {type: 1.0, path: 1.0, battery: 1.0, health: 10.0}
-    # Spot is the fast explorer: mapping first, rock candidates when they are close.
-    type_values: {exploration: 30.0, rock_candidate: 27.0, recharge: 0.0}
+    # Spot is the fast explorer: mapping first, rock candidates only when a frontier is
+    # 8 m farther (at 27 it checked 25 of them on seed 1, its area share fell to 0.52).
+    type_values: {exploration: 30.0, rock_candidate: 22.0, recharge: 0.0}
   - name: anymal
     kind: anymal
     lidar: {rate_hz: 1.0}     # mapping lidar: 1 Hz maps a 5 m swath at 1.6 m/s; the body cameras run at 2 Hz

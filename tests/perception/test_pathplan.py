@@ -232,3 +232,17 @@ def test_goal_on_a_large_rock_is_reached_from_its_stand_off_only() -> None:
     ring[(r > 1.0) & (r < 2.4)] = np.inf  # a closed wall; the goal cell itself is free
     inside = GridPathCost(_map(ring), PlanConfig(inflate_radius=0.0, blocked_goal_tolerance=1.5))
     assert np.isinf(inside.distances(start, goal)[0])
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.floats(0.0, 2.0), st.integers(1, 60))
+def test_vectorized_goal_lookup_equals_the_per_offset_reference(seed: int, tol: float, n: int) -> None:
+    rng = np.random.default_rng(seed)
+    cost = rng.uniform(1.0, 2.0, (30, 40)).astype(np.float32)
+    cost[rng.random((30, 40)) < 0.2] = np.inf
+    spec = GridSpec((-1.0, 2.0), 0.25, cost.shape)
+    f = distance_field(cost.astype(np.float64), spec, np.array([3.0, 5.0]))
+    goals = rng.uniform(-3.0, 12.0, (n, 2))  # some off the grid
+    iy, ix = spec.cell_of(goals)
+    tols = rng.uniform(0.0, tol, n)
+    np.testing.assert_array_equal(f._nearest(goals, iy, ix, tols), f._nearest_loop(goals, iy, ix, tols))
