@@ -211,6 +211,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         _print_table(summary)
         print(f"\nwrote {Path(args.out) / 'summary.json'}"
               + ("" if args.no_record else f" and {Path(args.out) / 'recording.rrd'}"))
+    bad = summary.get("physics_diverged")
+    if bad:
+        print(f"fieldsim: error: physics diverged at sim time {bad['t_s']} s in {bad['robot']} "
+              f"(bad {bad['what']}[{bad['dof']}]); the summary covers the run until then", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -24,6 +24,7 @@ Every draw of randomness comes from one named stream of the scenario seed.
 from __future__ import annotations
 
 import json
+import logging
 import math
 import sys
 import time
@@ -62,7 +63,7 @@ from sim.faults import FaultInjector, weaken_actuators
 from sim.instruments import Instruments
 from sim.lidar import KIND_DYNAMIC, Lidar, LidarPattern, Sphere, pose_from_mount
 from sim.recorder import Recorder, mission_blueprint, robot_color
-from sim.runner import Runner
+from sim.runner import PhysicsDiverged, Runner
 from sim.scene import Placement, Scene, build_scene
 from worlds.generators import LunarConfig, desert, lunar, make_world
 from worlds.terrain import World
@@ -75,6 +76,8 @@ KIND_COLORS = {
     "recharge": (60, 220, 90),
 }
 
+
+log = logging.getLogger(__name__)
 
 #: Near-field depth sensing (Spot's and ANYmal's front and side body stereo cameras, the
 #: Husky's bumper camera): 8 rows looking 25°–65° down, 3 m range, 5° apart over the front
@@ -251,6 +254,7 @@ class Mission:
         self._scan_pose: dict[tuple[str, str], tuple[float, np.ndarray, np.ndarray, Lidar]] = {}
         self.scans_taken = 0
         self.scans_skipped = 0
+        self.diverged: dict | None = None
         self.rec: Recorder | None = None
         if opt.record and opt.out_dir is not None:
             self.rec = Recorder(
@@ -836,6 +840,13 @@ class Mission:
 
         try:
             wall = self.runner.run(self.duration, progress)
+        except PhysicsDiverged as exc:
+            # The run ends where physics blew up; what happened until then is reported,
+            # and the summary says why it stopped (the CLI exits non-zero).
+            wall = time.perf_counter() - wall0
+            self.diverged = {"t_s": round(exc.time, 2), "robot": exc.robot, "dof": exc.dof, "what": exc.what}
+            self.events.append((exc.time, "fault", str(exc)))
+            log.error("%s", exc)
         finally:
             if self.camera is not None:
                 self.camera.close()
@@ -999,6 +1010,8 @@ class Mission:
             "events": len(self.events),
             # Scans of still sensors with nobody in range are skipped (STILL_MOVE_M).
             "sensing": {"scans": self.scans_taken, "scans_skipped_still": self.scans_skipped},
+            # Set when the run stopped because the physics state blew up (else None).
+            "physics_diverged": self.diverged,
         }
 
     def _science(self, husky: _RobotRuntime | None) -> dict:

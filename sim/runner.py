@@ -19,6 +19,30 @@ from sim.scene import Scene
 CONTROL_HZ = 100.0
 
 
+class PhysicsDiverged(RuntimeError):
+    """The physics state blew up (NaN/inf/huge accelerations).
+
+    MuJoCo would by default reset the whole state to the model's initial pose and go on —
+    every robot back at its start, sim time back to 0, silently. The loop turns that off
+    and stops with this error instead, naming where it happened.
+
+    Attributes:
+        time: Sim time of the step that diverged, seconds.
+        dof: The index MuJoCo flagged in ``what``.
+        robot: The robot that owns it (None: not a robot's).
+        what: Which array went bad: ``qpos``, ``qvel``, ``qacc`` or ``ctrl``.
+    """
+
+    def __init__(self, time_s: float, dof: int, robot: str | None, what: str = "qacc") -> None:
+        self.time = time_s
+        self.dof = dof
+        self.robot = robot
+        self.what = what
+        where = f"robot {robot!r}" if robot else "the scene"
+        super().__init__(f"physics diverged at sim time {time_s:.2f} s in {where} "
+                         f"(bad {what}[{dof}])")
+
+
 @dataclass
 class Job:
     """A periodic job on sim time.
@@ -64,6 +88,11 @@ class Runner:
         self.jobs: list[Job] = []
         self.timers = WallTimers()
         self.stopped = False
+        scene.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+        W = mujoco.mjtWarning
+        self._bad = {W.mjWARN_BADQPOS: "qpos", W.mjWARN_BADQVEL: "qvel",
+                     W.mjWARN_BADQACC: "qacc", W.mjWARN_BADCTRL: "ctrl"}
+        self._bad_seen = {k: int(scene.data.warning[k].number) for k in self._bad}
 
     @property
     def time(self) -> float:
@@ -101,6 +130,25 @@ class Runner:
         t2 = time.perf_counter()
         timers["control"] += t1 - t0
         timers["physics"] += t2 - t1
+        for kind, what in self._bad.items():
+            w = d.warning[kind]
+            if w.number != self._bad_seen[kind]:
+                self._bad_seen[kind] = int(w.number)
+                self.stopped = True
+                i = int(w.lastinfo)
+                raise PhysicsDiverged(now, i, self._owner(what, i), what)
+
+    def _owner(self, what: str, index: int) -> str | None:
+        """The robot that owns entry ``index`` of ``qpos``, ``qvel``/``qacc`` or ``ctrl``."""
+        if what == "ctrl":
+            name = mujoco.mj_id2name(self.scene.model, mujoco.mjtObj.mjOBJ_ACTUATOR, index) or ""
+            return next((r.name for r in self.scene.robots if name.startswith(r.prefix)), None)
+        key = (lambda r: r.qpos_adr) if what == "qpos" else (lambda r: r.qvel_adr)
+        owner = None
+        for r in sorted(self.scene.robots, key=key):
+            if index >= key(r):
+                owner = r.name
+        return owner
 
     def run(self, duration: float, progress: Callable[[float], None] | None = None) -> float:
         """Run for ``duration`` seconds of sim time (or until :meth:`stop`).

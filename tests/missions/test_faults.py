@@ -145,3 +145,19 @@ def test_faults_are_logged_and_nothing_is_lost(faulted) -> None:
     assert any("weakened by 60%" in t for t in texts)
     assert any(t.startswith("fault ends: lidar_dropout") for t in texts)
     assert math.isfinite(s["robots"]["spot"]["battery_min"])
+
+
+def test_a_physics_blow_up_ends_the_run_with_its_summary(tmp_path) -> None:
+    m = Mission(load_scenario("esric"), RunOptions(duration_s=5.0, record=False, out_dir=tmp_path))
+    spot = m.scene.robot("spot")
+
+    def blow_up(t: float) -> None:
+        if t >= 1.0:
+            m.scene.data.qvel[spot.qvel_adr] = 1e12
+
+    m.runner.every("blow_up", 0.5, blow_up)
+    s = m.run()
+    bad = s["physics_diverged"]
+    assert bad is not None and bad["robot"] == "spot" and 1.0 <= bad["t_s"] < 1.5
+    assert s["sim_s"] < 2.0  # stopped there, not reset to 0 and run on
+    assert any("physics diverged" in text for _, kind, text in m.events if kind == "fault")

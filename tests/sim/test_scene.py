@@ -126,3 +126,22 @@ def test_no_foot_starts_in_a_slope(kind: str) -> None:
     world = make_world("slope_10deg", 0)
     scene = build_scene(world, [Placement(kind, kind, 2.0, 0.0, 0.0)])
     assert scene.data.ncon == 0
+
+
+def test_a_diverging_state_stops_the_loop_instead_of_resetting_it(lunar) -> None:
+    # MuJoCo's default on NaN/huge accelerations is to reset every robot to its start and
+    # sim time to 0, silently. The loop stops with an error naming the robot instead.
+    from sim.runner import PhysicsDiverged
+
+    scene = build_scene(lunar, esric_team_placements(lunar))
+    runner = Runner(scene)
+    runner.run(0.2)
+    anymal = next(r for r in scene.robots if r.name == "anymal")
+    t_before = runner.time
+    scene.data.qvel[anymal.qvel_adr + 2] = 1e12  # a blow-up in ANYmal's base
+    with pytest.raises(PhysicsDiverged) as err:
+        runner.run(0.5)
+    assert err.value.robot == "anymal"
+    assert err.value.what == "qvel" and anymal.qvel_adr <= err.value.dof < anymal.qvel_adr + 18
+    assert "anymal" in str(err.value)
+    assert runner.time >= t_before  # not reset to 0
