@@ -188,6 +188,7 @@ class TrotController:
         self._data: mujoco.MjData | None = None
         self._goal = (0.0, 0.0, 0.0)
         self._fallen = False
+        self._hold: np.ndarray | None = None
         self._period = params.period_slow
         # Constant factors of the swing profile.
         self._perp_sign = np.array([[-1.0], [1.0]])
@@ -206,6 +207,7 @@ class TrotController:
         self._vcmd = [0.0, 0.0, 0.0]
         self._goal = (0.0, 0.0, 0.0)
         self._fallen = False
+        self._hold = None
         px, py, _ = self._pos.tolist()
         self._pdes = [px, py]
         w, x, y, z = self._quat.tolist()
@@ -443,6 +445,15 @@ class TrotController:
         # --- fall detection (reported, latched): height over the footholds' plane, tilt
         if pz - ground < p.fall_height * self.dims.stand_height or r22 < math.cos(p.fall_tilt):
             self._fallen = True
+        if self._fallen:
+            # A fallen robot stops trotting and holds its joints where they are, as real
+            # quadrupeds do after a fall: the gait solved for a body on its back commands
+            # whole-leg swings into the ground, which blew the physics up (oracle seed 2).
+            if self._hold is None:
+                adr = model.jnt_qposadr[model.actuator_trnid[self._act, 0]]
+                self._hold = data.qpos[adr].copy()
+            data.ctrl[self._act] = self._hold
+            return
 
         # --- desired body pose: integrated from the command, kept near the actual pose
         pd = self._pdes

@@ -137,6 +137,16 @@ def test_fall_is_reported() -> None:
     _run(model, data, ctrls, {}, 0.05)
     assert ctrls["spot"].fallen
     assert not ctrls["anymal"].fallen
+    # Fallen, it stops the gait and holds its joints where they were, goal or not: the
+    # targets stay put while ANYmal keeps walking.
+    c = ctrls["spot"]
+    acts = [a for a in range(model.nu) if model.actuator(a).name.startswith("spot/")]
+    hold = data.ctrl[acts].copy()
+    _run(model, data, ctrls, {"spot": (1.0, 0.0, 0.5), "anymal": (0.5, 0.0, 0.0)}, 1.0)
+    np.testing.assert_array_equal(data.ctrl[acts], hold)
+    assert c.fallen
+    jq = model.jnt_qposadr[model.actuator_trnid[acts, 0]]
+    assert np.abs(data.qpos[jq] - hold).max() < 0.6  # the legs stay near their hold
 
 
 def test_walks_over_steps_with_terrain_heights() -> None:
