@@ -85,13 +85,17 @@ class OracleCoordinator:
 
     Args:
         profiles: robot id → profile.
-        path: Path-length provider.
+        path: Path-length provider for robots without one of their own in ``paths``.
+        paths: robot id → that robot's path-length provider (on a map, the robot's own
+            path costs: straight lines across craters made the oracle send robots where
+            they could not go).
     """
 
-    def __init__(self, profiles: dict[str, RobotProfile], path: PathCostProvider | None = None
-                 ) -> None:
+    def __init__(self, profiles: dict[str, RobotProfile], path: PathCostProvider | None = None,
+                 paths: dict[str, PathCostProvider] | None = None) -> None:
         self.profiles = profiles
         self.path = path or EuclideanPathCost()
+        self.paths: dict[str, PathCostProvider] = dict(paths or {})
         self.assigned: dict[str, tuple[str, float]] = {}
 
     def update(self, states: dict[str, EstState], tasks: list[tuple[str, str, float, float]],
@@ -118,7 +122,7 @@ class OracleCoordinator:
         for ri, r in enumerate(robots):
             p, s = self.profiles[r], states[r]
             w = p.weights
-            dist = self.path.distances((s.x, s.y), pos)
+            dist = self.paths.get(r, self.path).distances((s.x, s.y), pos)
             bd = np.hypot(pos[:, 0] - p.base[0], pos[:, 1] - p.base[1])
             for ti, t in enumerate(free):
                 if t[1] in p.type_utility:

@@ -365,6 +365,7 @@ class Mission:
             ))
         if self.coordinator is not None:
             self.coordinator.profiles.update(profiles)
+            self.coordinator.paths.update({r.name: r.agent.blacklist for r in self.rt})
         self._lidar_patterns = {r.name: r.lidar.pattern for r in self.rt}
 
     def _build_mission_control(self) -> None:

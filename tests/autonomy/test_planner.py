@@ -201,6 +201,22 @@ def test_oracle_assignment_maximises_total_utility() -> None:
     assert oc.assigned["a"][0] == "t2" and oc.assigned["b"][0] == "t1"
 
 
+def test_oracle_uses_each_robots_own_path_costs() -> None:
+    # A wall on a's map between it and t2 (its path there is long), none on b's: the
+    # straight-line assignment above flips once a's own path costs are used.
+    class Walled:
+        def distances(self, start_xy, goals_xy):
+            g = np.asarray(goals_xy, float).reshape(-1, 2)
+            d = np.hypot(g[:, 0] - start_xy[0], g[:, 1] - start_xy[1])
+            return np.where(g[:, 0] < 0, d + 50.0, d)
+
+    profs = {r: RobotProfile(r, {"exploration": 100.0}) for r in ("a", "b")}
+    oc = OracleCoordinator(profs, paths={"a": Walled()})
+    oc.update({"a": EstState(0, 0), "b": EstState(1, 0)},
+              [("t1", "exploration", 0.9, 0.0), ("t2", "exploration", -5.0, 0.0)], {})
+    assert oc.assigned["a"][0] == "t1" and oc.assigned["b"][0] == "t2"
+
+
 def test_consumption_is_learned() -> None:
     est = ConsumptionEstimator(initial=0.0)
     b = 1.0
