@@ -41,9 +41,10 @@ from autonomy.utility import RobotProfile, Weights
 
 MAP_CHANNEL = "map"
 #: Most lateral acceleration (speed × yaw rate) the follower may ask for, m/s². Spot fell
-#: turning at 1.5 m/s and ~1 rad/s (1.5 m/s²); 0.4 made explorers crawl through every
-#: correction (explore, seed 1: t95 523 s), 0.6 with the 2 m look-ahead below: 446 s, no fall.
-LATERAL_ACCEL_MAX = 0.6
+#: turning at 1.5 m/s and ~1 rad/s (1.5 m/s²); with the 2 m look-ahead below, 0.6 let Spot
+#: fall turning at 0.68 m/s and 0.6 rad/s (chaos seeds 1, 6, 8: 3 falls in their first
+#: 150 s, none at 0.5; 0.4 had one), and 0.4 slowed explorers on every correction.
+LATERAL_ACCEL_MAX = 0.5
 #: Other robots closer than this ahead are avoided, metres.
 AVOID_RANGE = 2.0
 #: Trying to move this long without 0.6 m of headway means stuck (s); the issue's floor

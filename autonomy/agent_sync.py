@@ -285,7 +285,22 @@ class TaskNode:
 
     def _handle(self, msg: Message, now: float) -> None:
         if msg.type == MsgType.DELTA:
+            # A peer may expire a silent owner's lease before we do and send us the
+            # re-open: then our own expiry never sees it, so note those here (a claim whose
+            # lease had already run out, open after the merge) — else only the replica that
+            # expired it first would take the task over (chaos seed 4: not for 640 s).
+            me = self.robot_id
+            stale = []
+            for inc in msg.payload:
+                cur = self.db.get(inc.id)
+                if (cur is not None and cur.stage == Stage.LIVE and cur.owner
+                        and cur.owner != me and cur.lease <= now):
+                    stale.append(inc.id)
             self._lost.extend(self.db.merge_many(msg.payload, owned=True))
+            for tid in stale:
+                t = self.db.get(tid)
+                if t is not None and t.stage == Stage.LIVE and not t.owner:
+                    self._mark_orphan(t)
         elif msg.type == MsgType.DIGEST:
             _count, buckets = msg.payload
             self._peer_digest[msg.sender] = buckets
@@ -368,13 +383,16 @@ class TaskNode:
         """
         for tid in self.db.expire_leases(now):
             t = self.db.get(tid)
-            if t is None:
-                continue
-            who = t.params.get("robot") if isinstance(t.params, dict) else None
-            if t.kind == "recharge" and who not in (None, self.robot_id):
-                self.db.cancel(tid)
-            else:
-                self._orphans.add(tid)
+            if t is not None:
+                self._mark_orphan(t)
+
+    def _mark_orphan(self, t: Task) -> None:
+        """A silent owner's task, re-opened: take it over (its recharge: cancel it)."""
+        who = t.params.get("robot") if isinstance(t.params, dict) else None
+        if t.kind == "recharge" and who not in (None, self.robot_id):
+            self.db.cancel(t.id)
+        else:
+            self._orphans.add(t.id)
 
     def _take_over(self, now: float) -> None:
         """Claim orphaned tasks as reservations (paper §2.5: a lost robot's tasks move on).

@@ -194,3 +194,36 @@ def test_unreachable_work_does_not_send_a_robot_home_to_charge_again_and_again()
     for k in range(3):
         drained.tick(float(k), RobotState(0.0, 0.0, battery=0.5))
     assert [t for t in drained.db.tasks if t.kind == "recharge"]
+
+
+def test_a_reopen_learned_from_a_peer_is_taken_over_too() -> None:
+    # Robot a claimed a task and fell silent. b expires the lease first and tells c; c's
+    # own expiry then finds nothing to expire (the task is already open in its replica).
+    # c, busy with its own task, must still take the orphan over as a reservation instead
+    # of leaving it to planners that are busy elsewhere (chaos seed 4: 640 s).
+    import numpy as np
+
+    from autonomy.agent_sync import RobotState, TaskNode
+    from autonomy.baselines import make_planner
+    from autonomy.network import SimNetwork
+    from autonomy.taskdb import TaskDB
+    from autonomy.utility import RobotProfile
+
+    net = SimNetwork(np.random.default_rng(0))
+    a_db = TaskDB("a")
+    tid = a_db.create_task("exploration", (5.0, 0.0), {}).id
+    assert a_db.claim(tid, 10.0, 0.0, 30.0)
+    b = TaskNode("b", RobotProfile("b", {"rock_candidate": 10.0}), make_planner("paper"), net.add_node("b"))
+    c = TaskNode("c", RobotProfile("c", EXP), make_planner("paper"), net.add_node("c"))
+    for node in (b, c):
+        node.db.merge_many([a_db.get(tid).copy()])
+    own = c.db.create_task("exploration", (1.0, 0.0), {}).id
+    c.tick(1.0, RobotState(0.0, 0.0))
+    assert c.current_task() is not None and c.current_task().id == own
+    b.tick(31.0, RobotState(9.0, 9.0))  # b expires a's lease (it cannot do the task itself)
+    assert b.db.get(tid).owner == "" and b.db.get(tid).stage == Stage.LIVE
+    c._receive(b.codec.encode_delta([b.db.get(tid)]), 31.0)
+    c.tick(31.0, RobotState(0.5, 0.0))
+    t = c.db.get(tid)
+    assert t.owner == "c" and tid in c._reserved
+    assert c.current_task().id == own  # after its current task, not instead of it
