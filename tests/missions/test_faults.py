@@ -77,7 +77,10 @@ def test_dead_robot_stops_and_falls_silent(faulted) -> None:
     settle = DEATH_S + 3.0  # it stops trotting within a few strides
     rows = [row for row in tr if row["t"] >= settle]
     xy = np.array([row["anymal"]["xy"] for row in rows])
-    assert np.linalg.norm(xy - xy[0], axis=1).max() < 0.3
+    # It stands where it died (walking, 43 s would take it metres away); another robot
+    # brushing past may shove it a few decimetres, so the bound is not zero.
+    assert np.linalg.norm(xy - xy[0], axis=1).max() < 1.0
+    assert faulted["m"].scene.robot("anymal").controller._goal == (0.0, 0.0, 0.0)
     # Before death it was moving and talking; after it, not one frame more.
     moved = np.linalg.norm(_at(tr, DEATH_S - 0.5)["anymal"]["xy"] - tr[0]["anymal"]["xy"])
     assert moved > 0.3
