@@ -293,8 +293,7 @@ class PlannerPathCost:
         start = np.asarray(start_xy, dtype=np.float64).reshape(2)
         f = self._field(start)
         off = float(np.hypot(*(f.start - start)))
-        cfg = self.grid.config
-        d = f.lookup(goals, max(cfg.goal_tolerance, 0.0), cfg.blocked_goal_tolerance) + off
+        d = self.grid.lookup(f, goals) + off
         d = np.maximum(d, np.hypot(goals[:, 0] - start[0], goals[:, 1] - start[1]))
         if self.pose is not None and float(np.hypot(start[0] - self.pose[0], start[1] - self.pose[1])) < 0.05:
             # From the robot's own pose the path starts with a turn toward the goal: its time

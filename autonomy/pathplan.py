@@ -422,6 +422,10 @@ class GridPathCost:
         if len(goals) == 0:
             return np.zeros(0)
         f = self.field(start_xy)
+        return self.lookup(f, goals)
+
+    def lookup(self, f: DistanceField, goals: np.ndarray) -> np.ndarray:
+        """Costs to ``goals`` on field ``f`` with this planner's goal tolerances."""
         cfg = self.config
         return f.lookup(goals, max(cfg.goal_tolerance, 0.0), cfg.blocked_goal_tolerance)
 
