@@ -16,7 +16,7 @@ only for tasks whose bound can still beat the best exact value; it returns exact
 of exhaustive evaluation (``exhaustive=True``), which the tests check.
 
 Floors for ``max(U_i)`` when nobody bid (``floor`` option), chosen by measurement
-(:mod:`autonomy.benchmarks`):
+(:mod:`missions.tools.benchmarks`):
 
 * ``"zero"``: ``max(U_i) = 0``, i.e. ``o_i = u_i`` (behaves like greedy for unbid tasks);
 * ``"min_bid"``: the lowest fresh bid any other robot made this cycle (a "typical

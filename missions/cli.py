@@ -162,11 +162,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
         result = bench_sim()
     elif what == "planner":
-        from autonomy.benchmarks import bench_planner
+        from missions.tools.benchmarks import bench_planner
 
         result = bench_planner()
     elif what == "allocation":
-        from autonomy.benchmarks import bench_allocation
+        from missions.tools.benchmarks import bench_allocation
 
         result = bench_allocation()
     elif what == "perception":
@@ -188,7 +188,7 @@ BENCHES = ("locomotion", "sim", "planner", "allocation", "perception")
 def cmd_fuzz(args: argparse.Namespace) -> int:
     import time
 
-    from autonomy.fuzz import fuzz_decoder
+    from missions.tools.fuzz import fuzz_decoder
 
     t0 = time.perf_counter()
     result = fuzz_decoder(args.inputs, args.seed)

@@ -48,12 +48,12 @@ from autonomy.agent_sync import RobotState, TaskNode
 from autonomy.baselines import OracleCoordinator
 from autonomy.codec import Keyring
 from autonomy.health import HealthEstimator
-from autonomy.invariants import InvariantChecker
 from autonomy.mapshare import coverage_fraction
 from autonomy.network import MC, LinkParams, SimNetwork
 from autonomy.planner import EstState
 from autonomy.tasks import Stage
 from autonomy.utility import RobotProfile, Weights
+from missions.invariants import InvariantChecker
 from missions.metrics import iou, points_in_polygon, polygon_area, sweep_bound_s, time_to_fraction
 from missions.operators import Candidate, OperatorDesk, ground_grid
 from missions.scenario import LinkSpec, Scenario, ScenarioError
@@ -392,7 +392,7 @@ class Mission:
                                     {"grid": True}, scn.task_times.ground_analysis_s)
 
     def _build_intruders(self) -> None:
-        from autonomy.intruder import Intruder
+        from missions.tools.intruder import Intruder
 
         self.intruders = []
         for i in range(self.scn.security.intruders):

@@ -5,10 +5,10 @@ from __future__ import annotations
 import math
 
 from autonomy.agent_sync import NodeConfig
-from autonomy.benchmarks import esric_scenario
-from autonomy.harness import Fault, Harness, HarnessConfig, RobotSpec, TaskSpec, run
 from autonomy.network import LinkParams, periodic_blackouts
 from autonomy.tasks import Stage
+from missions.tools.benchmarks import esric_scenario
+from missions.tools.harness import Fault, Harness, HarnessConfig, RobotSpec, TaskSpec, run
 
 EXP = {"exploration": 10.0}
 

@@ -17,15 +17,15 @@ import numpy as np
 import pytest
 
 from autonomy.agent_sync import TaskNode
-from autonomy.benchmarks import esric_scenario
 from autonomy.codec import MAX_BODY, MAX_INFLATED, WIRE_VERSION, Codec, Keyring, MsgType
-from autonomy.fuzz import build_frame
-from autonomy.harness import Harness
-from autonomy.intruder import CATEGORIES, Intruder
 from autonomy.network import LinkParams, SimNetwork
 from autonomy.taskdb import TaskDB
 from autonomy.tasks import Task
 from autonomy.utility import RobotProfile
+from missions.tools.benchmarks import esric_scenario
+from missions.tools.fuzz import build_frame
+from missions.tools.harness import Harness
+from missions.tools.intruder import CATEGORIES, Intruder
 
 TEAM = ["spot", "anymal", "husky", "mc"]
 KEYS = {r: f"secret-{r}".encode() for r in TEAM}

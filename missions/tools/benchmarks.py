@@ -22,12 +22,12 @@ import numpy as np
 from autonomy.agent_sync import NodeConfig, RobotState, TaskNode
 from autonomy.baselines import make_planner
 from autonomy.codec import Codec
-from autonomy.harness import HarnessConfig, RobotSpec, TaskSpec, run
 from autonomy.network import LinkParams, SimNetwork, periodic_blackouts
 from autonomy.planner import EstState, PlanContext
 from autonomy.taskdb import TaskDB
 from autonomy.tasks import kind_names
 from autonomy.utility import RobotProfile, Weights
+from missions.tools.harness import HarnessConfig, RobotSpec, TaskSpec, run
 
 PLANNERS = ("paper", "greedy", "uncoordinated", "nearest", "oracle")
 

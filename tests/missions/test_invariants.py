@@ -1,7 +1,7 @@
 """The invariant checker catches planted losses, strangers, regressions and double owners."""
 
-from autonomy.invariants import InvariantChecker
 from autonomy.tasks import Stage, Task
+from missions.invariants import InvariantChecker
 
 
 def T(tid, stage=Stage.LIVE, owner="", version=1, epoch=0):

@@ -22,7 +22,7 @@ from sim.lidar import (
     terrain_height_tri,
     yaw_rotation,
 )
-from tests.perception.scenes import lunar
+from tests.scenes import lunar
 from worlds.generators import LunarConfig
 from worlds.generators import lunar as lunar_world
 from worlds.terrain import HeightGrid, Rock, Structure, World

@@ -12,7 +12,7 @@ from autonomy.mapshare import (
     encode_update,
     tile_from_map,
 )
-from tests.perception.scenes import lunar, polyline, scans_along
+from tests.scenes import lunar, polyline, scans_along
 
 PATHS = {
     "spot": [(6, 8), (30, 8), (30, 20)],

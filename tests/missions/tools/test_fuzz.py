@@ -11,10 +11,10 @@ from hypothesis import strategies as st
 
 from autonomy.agent_sync import TaskNode
 from autonomy.codec import Codec, DecodeError, Keyring
-from autonomy.fuzz import _KEYS, _Gen, build_frame, fuzz_decoder
 from autonomy.network import LinkParams, SimNetwork
 from autonomy.tasks import kind_names
 from autonomy.utility import RobotProfile
+from missions.tools.fuzz import _KEYS, _Gen, build_frame, fuzz_decoder
 
 RING = Keyring(_KEYS)
 

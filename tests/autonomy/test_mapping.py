@@ -7,7 +7,7 @@ import pytest
 
 from autonomy.mapping import GridMap, GridSpec, MapConfig
 from sim.lidar import Lidar, LidarPattern, yaw_rotation
-from tests.perception.scenes import lunar, obstacle_cells, polyline, scans_along
+from tests.scenes import lunar, obstacle_cells, polyline, scans_along
 from worlds.terrain import HeightGrid, Structure, World
 
 

@@ -7,7 +7,7 @@ import pytest
 
 from autonomy.mapping import GridMap
 from autonomy.rocks import RockTracker, detect, evaluate_candidates
-from tests.perception.scenes import lunar, polyline, scans_along
+from tests.scenes import lunar, polyline, scans_along
 from worlds.terrain import HeightGrid, Rock, World
 
 

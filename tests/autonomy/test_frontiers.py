@@ -16,7 +16,7 @@ from autonomy.frontiers import (
 )
 from autonomy.mapping import GridMap
 from autonomy.pathplan import GridPathCost
-from tests.perception.scenes import lunar, polyline, scans_along
+from tests.scenes import lunar, polyline, scans_along
 
 
 def _seen(gmap: GridMap, mask: np.ndarray, z: float = 0.0) -> None:

@@ -1,1 +1,0 @@
-"""Tests of lidar, mapping, map sharing, frontiers, rocks, path planning and following."""
