@@ -9,8 +9,7 @@ can measure convergence.
 
 from __future__ import annotations
 
-import numpy as np
-
+from autonomy.seeding import stream
 from missions.scenario import FaultSpec, Scenario
 
 NETWORK_KINDS = (
@@ -27,7 +26,7 @@ def random_faults(scenario: Scenario, seed: int, duration_s: float) -> list[Faul
         seed: The chaos seed (independent of the mission's own seed stream).
         duration_s: Length of the run; faults start in its first 70 % and heal by 85 %.
     """
-    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0xC4A05]))
+    rng = stream(seed, "chaos")
     names = [r.name for r in scenario.team]
     explorers = [r.name for r in scenario.team if r.kind in ("spot", "anymal")]
     latest_end = 0.85 * duration_s

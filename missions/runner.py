@@ -28,7 +28,6 @@ import logging
 import math
 import sys
 import time
-import zlib
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,6 +50,7 @@ from autonomy.health import HealthEstimator
 from autonomy.mapshare import coverage_fraction
 from autonomy.network import MC, LinkParams, SimNetwork
 from autonomy.planner import EstState
+from autonomy.seeding import stream
 from autonomy.tasks import Stage
 from autonomy.utility import RobotProfile, Weights
 from missions.invariants import InvariantChecker
@@ -97,11 +97,6 @@ STILL_MOVE_M = 0.03
 STILL_TURN = 0.015
 #: A still sensor scans again after this long anyway (s).
 STILL_MAX_AGE_S = 10.0
-
-
-def stream(seed: int, name: str) -> np.random.Generator:
-    """An independent Generator for one named consumer of the scenario seed."""
-    return np.random.default_rng(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, zlib.crc32(name.encode())]))
 
 
 @dataclass
@@ -238,7 +233,7 @@ class Mission:
             "kill": self._kill, "damage": self._damage, "battery": self._battery_fault,
             "lidar": self._lidar_fault, "reboot": self._reboot, "log": self._log_fault,
         })
-        self.lidar_rng = stream(scn.seed, "lidar")
+        self.lidar_rngs = {r.name: stream(scn.seed, "lidar", r.name) for r in scn.team}
         spec = self.rt[0].agent.own.spec
         self.spec = spec
         self.arena_mask = spec.polygon_mask(self.arena)
@@ -503,7 +498,7 @@ class Mission:
             return None
         self._scan_pose[key] = (t, origin.copy(), srot.copy(), sensor)
         self.scans_taken += 1
-        scan = sensor.scan(origin, srot, self.lidar_rng, t, spheres=others)
+        scan = sensor.scan(origin, srot, self.lidar_rngs[r.name], t, spheres=others)
         # Other robots' returns stay out of the map: a real stack tracks and filters them.
         # Scans queue up until the robot's next mapping cycle (each keeps its own origin, as
         # the mapping range is measured from where the scan was taken).

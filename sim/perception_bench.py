@@ -29,6 +29,7 @@ from autonomy.mapshare import MapShare
 from autonomy.pathplan import GridPathCost, distance_field
 from autonomy.perception_bench import Timer, budget_ms_per_sim_s, loop_share
 from autonomy.rocks import RockTracker, evaluate_candidates
+from autonomy.seeding import stream
 from sim.lidar import Lidar, LidarPattern, yaw_rotation
 from worlds.generators import make_world
 from worlds.terrain import World
@@ -79,7 +80,7 @@ def bench_perception(seed: int = 0, world: World | None = None, max_scans: int |
     world = world or make_world("lunar", seed)
     pattern = LidarPattern()
     lidar = Lidar(world, pattern)
-    rng = np.random.default_rng(seed)
+    rng = stream(seed, "perception_bench", "lidar")
     own = GridMap.from_bounds(world.terrain.bounds)
     share = MapShare("bench", own)
     tracker = RockTracker()
@@ -139,7 +140,7 @@ def bench_perception(seed: int = 0, world: World | None = None, max_scans: int |
     for _ in range(5):
         t_plan.time(lambda: distance_field(c25, spec25, start).path_to(far, 0.5))
     # What the task planner pays per cycle: one coarse field + 100 goal lookups.
-    goals = np.random.default_rng(1).uniform(start, far, (100, 2))
+    goals = stream(seed, "perception_bench", "goals").uniform(start, far, (100, 2))
     t_field = Timer()
     for k in range(5):
         share.merged.version += 1  # force a fresh field each time

@@ -19,13 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from autonomy.seeding import stream
 from worlds.terrain import HeightGrid, Rock, ScalarField, Structure, World
-
-
-def _rng(seed: int, stream: str) -> np.random.Generator:
-    """A Generator for one named stream of one seed (independent streams per feature)."""
-    key = [int(seed) & 0xFFFFFFFF, *stream.encode()]
-    return np.random.default_rng(np.random.SeedSequence(key))
 
 
 def smooth_noise(
@@ -70,7 +65,7 @@ def bumps(seed: int = 0, height: float = 0.10, wavelength: float = 1.5) -> World
     """Smooth random bumps whose peak-to-valley range is ``height``."""
     n = _n_test()
     sigma = wavelength / (4 * TEST_TERRAIN_RES)
-    z = smooth_noise(_rng(seed, "bumps"), (n, n), sigma)
+    z = smooth_noise(stream(seed, "bumps"), (n, n), sigma)
     z = (z - z.min()) / (z.max() - z.min()) * height
     z -= z[n // 2, n // 2]  # the start point sits at z = 0
     return _test_grid(z, f"bumps_{round(height * 100)}cm", seed)
@@ -90,7 +85,7 @@ def steps(seed: int = 0, height: float = 0.10, tile: float = 1.0) -> World:
     The tile under the start is at zero so a robot starts on level ground.
     """
     n = _n_test()
-    rng = _rng(seed, "steps")
+    rng = stream(seed, "steps")
     ntiles = int(np.ceil(TEST_TERRAIN_SIZE / tile)) + 1
     levels = rng.integers(0, 3, size=(ntiles, ntiles)) * (height / 2)
     idx = (np.arange(n) * TEST_TERRAIN_RES // tile).astype(int)
@@ -144,13 +139,13 @@ def lunar(seed: int = 0, config: LunarConfig | None = None) -> World:
     n = int(round(cfg.size / res)) + 1
     origin = (0.0, 0.0)
     x, y = _grid_xy((n, n), res, origin)
-    z = cfg.undulation * smooth_noise(_rng(seed, "undulation"), (n, n), 6.0 / res)
-    z += 0.02 * smooth_noise(_rng(seed, "roughness"), (n, n), 0.3 / res)
+    z = cfg.undulation * smooth_noise(stream(seed, "undulation"), (n, n), 6.0 / res)
+    z += 0.02 * smooth_noise(stream(seed, "roughness"), (n, n), 0.3 / res)
     m = cfg.arena_margin
     base = (m + 4.0, m + 4.0)
     keep_clear = 6.0
 
-    rng = _rng(seed, "craters")
+    rng = stream(seed, "craters")
     placed: list[tuple[float, float, float]] = []
     for _ in range(cfg.craters * 20):
         if len(placed) >= cfg.craters:
@@ -172,7 +167,7 @@ def lunar(seed: int = 0, config: LunarConfig | None = None) -> World:
         )
     grid = HeightGrid(z, res, origin)
 
-    rng = _rng(seed, "rocks")
+    rng = stream(seed, "rocks")
     rocks: list[Rock] = []
     rmin, rmax = cfg.rock_radius
     for _ in range(cfg.rocks * 20):
@@ -218,7 +213,7 @@ def _deposit_field(
     seed: int, n: int, res: float, origin: tuple[float, float], cfg: LunarConfig, base
 ) -> ScalarField:
     """Titanium-oxide mass fraction in the ground: background plus a few elongated blobs."""
-    rng = _rng(seed, "deposits")
+    rng = stream(seed, "deposits")
     cres = 0.5  # the hidden field needs no finer grid than the sampling
     cn = int(round((n - 1) * res / cres)) + 1
     x, y = _grid_xy((cn, cn), cres, origin)
@@ -240,7 +235,7 @@ def _deposit_field(
 def desert(seed: int = 0, size: float = 60.0, resolution: float = 0.1) -> World:
     """Tabernas-like badlands: ridges and gullies carved by drainage, sparse rocks."""
     n = int(round(size / resolution)) + 1
-    rng = _rng(seed, "desert")
+    rng = stream(seed, "desert")
     base = smooth_noise(rng, (n, n), 8.0 / resolution)
     ridged = 1.0 - np.abs(smooth_noise(rng, (n, n), 3.0 / resolution))
     gully = np.abs(smooth_noise(rng, (n, n), 5.0 / resolution))

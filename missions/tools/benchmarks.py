@@ -24,6 +24,7 @@ from autonomy.baselines import make_planner
 from autonomy.codec import Codec
 from autonomy.network import LinkParams, SimNetwork, periodic_blackouts
 from autonomy.planner import EstState, PlanContext
+from autonomy.seeding import stream
 from autonomy.taskdb import TaskDB
 from autonomy.tasks import kind_names
 from autonomy.utility import RobotProfile, Weights
@@ -51,7 +52,7 @@ def _random_db(rng: np.random.Generator, n: int, robot: str = "r0", creator: str
 
 def _time_cycles(robots: int, tasks: int, depth: int, reps: int, seed: int = 0
                  ) -> tuple[float, float]:
-    rng = np.random.default_rng(seed)
+    rng = stream(seed, "planner_bench", "tasks")
     extent = 10.0 * math.sqrt(tasks)
     db = _random_db(rng, tasks, extent=extent)
     prof = RobotProfile("r0", dict(_ALL_KINDS), Weights(), (0.0, 0.0), 1.0, 0.001)
@@ -80,10 +81,10 @@ def _time_sync(n: int, seed: int = 0) -> dict[str, Any]:
     replica; ``bytes`` is what the nodes' own anti-entropy (digest → summary → deltas,
     no eager push) put on the link until both snapshot hashes agreed.
     """
-    rng = np.random.default_rng(seed)
+    rng = stream(seed, "sync_bench", "tasks")
     base = _random_db(rng, n, robot="a")
     ids = base.ids()
-    net = SimNetwork(np.random.default_rng(seed),
+    net = SimNetwork(stream(seed, "sync_bench", "network"),
                      LinkParams(latency_s=0.01, bandwidth_Bps=math.inf))
     na = TaskNode("a", RobotProfile("a", {}), None, net.add_node("a"))
     nb = TaskNode("b", RobotProfile("b", {}), None, net.add_node("b"))
@@ -157,7 +158,7 @@ def esric_scenario(seed: int, planner: str = "paper", blackouts: bool = False,
     Tasks are uniform in a 50 m × 50 m arena around the base at (0, 0), where all robots
     start.
     """
-    rng = np.random.default_rng(seed)
+    rng = stream(seed, "allocation_bench")
     tasks = []
     for kind, (count, dur) in ESRIC_MIX.items():
         for _ in range(count):

@@ -50,6 +50,7 @@ from autonomy.codec import (
 )
 from autonomy.codec import MsgType as MT
 from autonomy.network import LinkParams, SimNetwork
+from autonomy.seeding import stream
 from autonomy.taskdb import N_BUCKETS, TaskDB
 from autonomy.tasks import kind_names
 from autonomy.utility import RobotProfile
@@ -320,7 +321,7 @@ def fuzz_decoder(n_inputs: int, seed: int, tick_every: int = 1000,
         inputs per generator; ``crash_examples`` holds (target, mutator, exception, input
         hex) of the first crashes.
     """
-    rng = np.random.default_rng(seed)
+    rng = stream(seed, "fuzz", "inputs")
     gen = _Gen(rng)
     muts = gen.mutators()
     probs = np.array([w for _, _, w in muts])
@@ -328,7 +329,7 @@ def fuzz_decoder(n_inputs: int, seed: int, tick_every: int = 1000,
     ring = Keyring(_KEYS)
     plain = Codec("b")
     signed = Codec("b", ring)
-    net = SimNetwork(np.random.default_rng(seed + 1), LinkParams(latency_s=0.0))
+    net = SimNetwork(stream(seed, "fuzz", "network"), LinkParams(latency_s=0.0))
     profile = RobotProfile("b", {k: 1.0 for k in kind_names()})
     relay = TaskNode("b", profile, None, net.add_node("b"))
     relay_kr = TaskNode("b", profile, None, net.add_node("b2"), keyring=ring)

@@ -14,13 +14,12 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from autonomy.agent_sync import NodeConfig, RobotState, TaskNode
 from autonomy.baselines import OracleCoordinator, make_planner
 from autonomy.codec import Keyring
 from autonomy.network import MC, LinkParams, SimNetwork
 from autonomy.planner import EstState
+from autonomy.seeding import stream
 from autonomy.taskdb import TaskDB
 from autonomy.tasks import Stage, Task
 from autonomy.utility import RobotProfile, Weights
@@ -158,7 +157,7 @@ class Harness:
     def __init__(self, cfg: HarnessConfig) -> None:
         self.cfg = cfg
         self.now = 0.0
-        self.net = SimNetwork(np.random.default_rng(cfg.seed), cfg.robot_link)
+        self.net = SimNetwork(stream(cfg.seed, "network"), cfg.robot_link)
         ids = [r.robot_id for r in cfg.robots]
         keyring = None
         if cfg.signed:

@@ -1,0 +1,119 @@
+"""One seeding function: named, independent, reproducible streams; bad seeds rejected."""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+import pytest
+
+from autonomy.seeding import SEED_MAX, stream
+from worlds.generators import lunar, make_world
+
+
+def _old_world_rng(seed: int, name: str) -> np.random.Generator:
+    """The terrain generators' derivation before ``autonomy.seeding`` (``_rng``)."""
+    return np.random.default_rng(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, *name.encode()]))
+
+
+def _world_hash(world) -> str:
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(world.terrain.heights, dtype=np.float64).tobytes())
+    rocks = np.array([(*r.center, r.radius) for r in world.rocks], dtype=np.float64)
+    h.update(rocks.reshape(-1, 4).tobytes())
+    return h.hexdigest()
+
+
+def test_same_seed_same_stream():
+    a = stream(7, "lidar", "spot1").standard_normal(64)
+    b = stream(7, "lidar", "spot1").standard_normal(64)
+    np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("other", [(8, ("lidar", "spot1")), (7, ("lidar", "spot2")),
+                                   (7, ("lidar",)), (7, ("network",))])
+def test_different_seed_or_name_different_stream(other):
+    seed, names = other
+    a = stream(7, "lidar", "spot1").standard_normal(64)
+    b = stream(seed, *names).standard_normal(64)
+    assert not np.array_equal(a, b)
+
+
+def test_names_join_with_slash():
+    np.testing.assert_array_equal(stream(3, "lidar", "spot1").random(8),
+                                  stream(3, "lidar/spot1").random(8))
+
+
+@pytest.mark.parametrize("name", ["craters", "rocks", "undulation", "desert", "steps"])
+@pytest.mark.parametrize("seed", [0, 1, 12345, SEED_MAX])
+def test_equals_the_old_world_derivation(seed, name):
+    np.testing.assert_array_equal(stream(seed, name).random(16),
+                                  _old_world_rng(seed, name).random(16))
+
+
+#: sha256 of heights + rock (x, y, z, radius), computed at b205400 (before autonomy.seeding).
+PINNED = {
+    ("lunar", 1): "9af1a2a75c0c4fd0f3999982d5cf64bf5714447f2f040b2ad080afce50efdd43",
+    ("desert", 1): "3d11c998453fd20698e381b2b2b9a5e6c408d4fa8cc256e9e00f71a9f5106b5f",
+    ("steps_10cm", 2): "a9b099f83f6fe16d83a073bdc519074460614a2be7106d2bf1e032d3e41846b1",
+    ("bumps_10cm", 3): "b613cf06b3323664e36949dcdd19448b850ced3152c56fb1681040ca69129703",
+}
+
+
+@pytest.mark.parametrize("name,seed", list(PINNED))
+def test_generated_worlds_unchanged(name, seed):
+    world = lunar(seed) if name == "lunar" else make_world(name, seed)
+    assert _world_hash(world) == PINNED[(name, seed)]
+
+
+def _team_lidar_draws(team: list[str], seed: int = 5, n: int = 32) -> dict[str, np.ndarray]:
+    """Each robot's lidar noise as the mission runner draws it (one stream per robot)."""
+    rngs = {name: stream(seed, "lidar", name) for name in team}
+    draws: dict[str, list[np.ndarray]] = {name: [] for name in team}
+    for _ in range(n):  # interleaved, as the runner scans robot after robot
+        for name in team:
+            draws[name].append(rngs[name].normal(0.0, 0.02, 4))
+    return {k: np.concatenate(v) for k, v in draws.items()}
+
+
+def test_adding_a_robot_leaves_the_others_noise_alone():
+    two = _team_lidar_draws(["spot1", "husky1"])
+    three = _team_lidar_draws(["spot1", "anymal1", "husky1"])
+    for name in ("spot1", "husky1"):
+        np.testing.assert_array_equal(two[name], three[name])
+    assert not np.array_equal(three["spot1"], three["anymal1"])
+
+
+def test_mission_gives_each_robot_its_own_lidar_stream():
+    """The runner's per-robot dict uses this derivation (checked without building a scene)."""
+    import inspect
+
+    from missions import runner
+
+    src = inspect.getsource(runner.Mission)
+    assert 'stream(scn.seed, "lidar", r.name)' in src
+    assert "self.lidar_rngs[r.name]" in src
+    assert runner.stream is stream
+
+
+@pytest.mark.parametrize("seed", [-1, 2**32, 2**40, -(2**31)])
+def test_out_of_range_seed_rejected(seed):
+    with pytest.raises(ValueError):
+        stream(seed, "x")
+
+
+@pytest.mark.parametrize("seed", [1.0, "1", None, True, np.float64(2.0)])
+def test_non_int_seed_rejected(seed):
+    with pytest.raises(TypeError):
+        stream(seed, "x")
+
+
+def test_numpy_integer_seed_accepted():
+    np.testing.assert_array_equal(stream(np.int64(4), "a").random(4), stream(4, "a").random(4))
+
+
+def test_names_required_and_str():
+    with pytest.raises(ValueError):
+        stream(1)
+    with pytest.raises(TypeError):
+        stream(1, 3)  # type: ignore[arg-type]
