@@ -118,7 +118,7 @@ class MapConfig:
     Attributes:
         resolution: Cell edge, metres.
         mapping_range: Hits farther than this from the sensor are ignored, metres (far
-            returns are sparse and grazing; DESIGN §6).
+            returns are sparse and grazing; docs/design.md §5.3).
         max_slope_deg: Steeper ground is untraversable.
         max_step: Larger step height (peak-to-peak deviation from the local plane, or
             spread of hits inside a cell) is untraversable, metres.

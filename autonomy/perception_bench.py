@@ -1,7 +1,7 @@
 """Simulator-free pieces of the perception benchmark: timing helpers and the budget model.
 
 The benchmark that needs a world lives in :mod:`sim.perception_bench` (autonomy may not
-depend on the world or the simulator); what it measures is folded here into the DESIGN §6 budget: the ms
+depend on the world or the simulator); what it measures is folded here into the docs/design.md §8.2 budget: the ms
 of wall time that sensing, mapping and planning cost per simulated second for a team.
 """
 
@@ -40,7 +40,7 @@ class Timer:
 
 @dataclass(frozen=True)
 class Rates:
-    """How often each stage runs per robot, Hz (DESIGN §6: ~2 Hz scans, ≤ 1 Hz replans).
+    """How often each stage runs per robot, Hz (docs/design.md §8.2: ~2 Hz scans, ≤ 1 Hz replans).
 
     Attributes:
         scan_hz: Lidar scans (each followed by a map insert and rock detection).

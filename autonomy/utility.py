@@ -1,4 +1,4 @@
-"""Utility features of the paper (§2.2, DESIGN §3), vectorized over tasks.
+"""Utility features of the paper (§2.2, docs/design.md §3.1), vectorized over tasks.
 
 ``u(i, s) = w_type·u_type + w_path·u_path + w_battery·u_battery + w_health·u_health``
 

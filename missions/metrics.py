@@ -25,7 +25,7 @@ def polygon_area(poly: np.ndarray) -> float:
 
 
 def sweep_bound_s(area_m2: float, ranges_m: Sequence[float], speeds: Sequence[float]) -> float:
-    """Lower bound on coverage time: ``A / Σ 2 r_i v_i`` (DESIGN §5)."""
+    """Lower bound on coverage time: ``A / Σ 2 r_i v_i`` (docs/design.md §6.2)."""
     rate = sum(2.0 * r * v for r, v in zip(ranges_m, speeds, strict=True))
     return float(area_m2 / rate) if rate > 0 else float("inf")
 

@@ -1,6 +1,6 @@
 """A fast simulated spinning lidar over a :class:`~worlds.terrain.World`.
 
-MuJoCo's own ``mj_ray`` gets slow on large heightfields (DESIGN §6: ~100 µs per ray on a
+MuJoCo's own ``mj_ray`` gets slow on large heightfields (docs/design.md §8.2: ~100 µs per ray on a
 257² field), so this sensor ray-marches the world's height grid in numpy instead and tests
 rocks (spheres), structures (yaw boxes) and other robots analytically. The terrain surface
 is MuJoCo's: each grid cell is split into two triangles along the diagonal from sample
@@ -41,7 +41,7 @@ class LidarPattern:
     """Scan pattern and error model of a spinning multi-beam lidar.
 
     The default is a Velodyne VLP-16-like pattern thinned to 2° horizontally, with a 7 m
-    range (mapping uses hits within 5 m; DESIGN §6 budget).
+    range (mapping uses hits within 5 m; docs/design.md §5.1).
 
     Attributes:
         channels: Number of beams (rows).
@@ -347,7 +347,7 @@ class Lidar:
         world: The world whose terrain, rocks and structures the rays hit.
         pattern: Scan pattern and error model.
         step: Ray-march step, metres (≈ one to two grid cells; features thinner than this
-            along a ray can be skipped — DESIGN measured 99.8 % agreement with MuJoCo at 0.2 m).
+            along a ray can be skipped — docs/design.md §8.2: 99.8 % agreement with MuJoCo at 0.2 m).
     """
 
     world: World

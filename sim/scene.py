@@ -17,7 +17,7 @@ from robots.registry import RobotDefinition, load
 from worlds.mujoco_terrain import add_terrain
 from worlds.terrain import World
 
-PHYSICS_DT = 0.002  # s; DESIGN §6: 2 ms with implicitfast kept the trot stable
+PHYSICS_DT = 0.002  # s; docs/design.md §4.1: 2 ms with implicitfast kept the trot stable
 START_CLEARANCE = 0.03  # m the robot is dropped from, above its stand height
 # Radius around the start that a robot's feet or wheels may reach (ANYmal's feet sit
 # within 0.45 m of its base, the Husky's wheels within 0.38 m), with margin.
@@ -121,7 +121,7 @@ class Scene:
 
 
 def _set_options(spec: mujoco.MjSpec) -> None:
-    # DESIGN §6: elliptic cones with impratio 10 stop feet from creeping; implicitfast
+    # docs/design.md §4.1: elliptic cones with impratio 10 stop feet from creeping; implicitfast
     # keeps the stiff joint position servos stable at 2 ms.
     spec.option.timestep = PHYSICS_DT
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST

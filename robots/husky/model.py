@@ -30,7 +30,7 @@ _TYRE_RGBA = (0.12, 0.12, 0.12, 1.0)
 
 
 def set_scene_options(spec: mujoco.MjSpec) -> None:
-    """The physics options every fieldsim scene uses (DESIGN §6), for stand-alone use."""
+    """The physics options every fieldsim scene uses (docs/design.md §4.1), for stand-alone use."""
     spec.option.timestep = 0.002
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC

@@ -2,7 +2,7 @@
 
 A skid-steer base turns by driving its sides at different speeds while the tyres scrub
 sideways, so the ideal-differential-drive mapping turns too slowly. Three things fix it
-(DESIGN §6): an effective track width ~1.6 x the real one in the mapping, PI feedback on
+(docs/design.md §4.4): an effective track width ~1.6 x the real one in the mapping, PI feedback on
 the measured yaw rate (the base's angular velocity), and PI feedback on the measured
 forward speed (the wheels slip when the tyres scrub). ``vy`` cannot be driven and is
 ignored.

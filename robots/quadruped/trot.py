@@ -1,6 +1,6 @@
 """Trot controller for a quadruped inside a compiled (multi-robot) scene.
 
-The recipe is the one that walked on this machine (DESIGN §6):
+The recipe is the one that walked on this machine (docs/design.md §4.3):
 
 * a trot clock (diagonal pairs LF+RH and RF+LH, duty ``duty``) whose period shortens with
   speed, so the stride stays reachable at top speed;
@@ -347,7 +347,7 @@ class TrotController:
         touch = self._touch_view if self._touch_view is not None else data.sensordata[self._touch]
         touch_bits = int((touch > p.touch_threshold) @ _BITS)
 
-        # --- velocity goal, rate-limited (DESIGN: ~1 m/s²)
+        # --- velocity goal, rate-limited (docs/design.md §4.3: ~1 m/s²)
         vc = self._vcmd
         gvx, gvy, gwz = self._goal
         a = p.accel * dt

@@ -120,6 +120,6 @@ def test_targets_on_a_real_scan_map_are_fast_and_sane() -> None:
     targets = find_targets(gmap, arena)
     dt = time.perf_counter() - t0
     assert len(targets) >= 5
-    assert dt < 0.05  # ~5 ms on the reference machine (DESIGN: labelling ~2 ms)
+    assert dt < 0.05  # ~5 ms on the reference machine (docs/design.md §8.2: labelling ~2 ms)
     pts = np.array([t.xy for t in targets])
     assert gmap.traversable[gmap.spec.cell_of(pts)].all()

@@ -22,7 +22,7 @@ CONTROL_EVERY = 5  # physics steps per control tick: 100 Hz at 2 ms
 def _world_spec(terrain: str = "flat") -> tuple[mujoco.MjSpec, object]:
     world = make_terrain(terrain, 0)
     spec = mujoco.MjSpec()
-    # The scene's options (DESIGN §6).
+    # The scene's options (docs/design.md §4.1).
     spec.option.timestep = 0.002
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
