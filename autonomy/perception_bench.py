@@ -40,7 +40,7 @@ class Timer:
 
 @dataclass(frozen=True)
 class Rates:
-    """How often each stage runs per robot, Hz (docs/design.md §8.2: ~2 Hz scans, ≤ 1 Hz replans).
+    """How often a stage runs per robot, Hz (~2 Hz scans, ≤ 1 Hz replans; docs/design.md §8.2).
 
     Attributes:
         scan_hz: Lidar scans (each followed by a map insert and rock detection).

@@ -1,4 +1,4 @@
-"""The invariant checker: reads every replica during and after a run (docs/design.md §3.7, §6.5; Jepsen-style).
+"""The invariant checker: reads every replica, Jepsen-style (docs/design.md §3.7, §6.5).
 
 It is fed, online, what happened — task creations, replica snapshots, executions, heals and
 deaths — and keeps only what each check needs (the last snapshot per replica, not the whole

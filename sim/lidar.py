@@ -347,7 +347,7 @@ class Lidar:
         world: The world whose terrain, rocks and structures the rays hit.
         pattern: Scan pattern and error model.
         step: Ray-march step, metres (≈ one to two grid cells; features thinner than this
-            along a ray can be skipped — docs/design.md §8.2: 99.8 % agreement with MuJoCo at 0.2 m).
+            along a ray can be skipped; 99.8 % agree with MuJoCo at 0.2 m, docs/design.md §8.2).
     """
 
     world: World

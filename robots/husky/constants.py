@@ -6,10 +6,10 @@ Sources:
   dimensions 990 x 670 x 390 mm, wheel diameter 330 mm, track 555 mm, wheelbase 512 mm,
   ground clearance 130 mm, max speed 1.0 m/s, 24 V 20 Ah sealed lead-acid battery
   (480 Wh), ~3 h typical run time, max payload 75 kg.
-* [D6] docs/design.md §4.4 and §8.1, checked on this kind of machine: skid-steer needs yaw-rate feedback
-  and wheel friction 0.4-0.6 to turn in place; wheel velocity servos need gain >= 150 and
-  ~60 N m; effective track ~1.6 x the real one; sphere wheels collide cheaper than
-  cylinders.
+* [D6] docs/design.md §4.4, §8.1, checked on this kind of machine: skid-steer needs
+  yaw-rate feedback and wheel friction 0.4-0.6 to turn in place; wheel velocity servos
+  need gain >= 150 and ~60 N m; effective track ~1.6 x the real one; sphere wheels
+  collide cheaper than cylinders.
 """
 
 from __future__ import annotations
