@@ -1,7 +1,7 @@
 """The Rerun recorder: the only module that talks to Rerun.
 
 Everything time-varying is buffered and written in columns (``send_columns``): one
-``rr.log`` call costs ~40–110 µs while a column of 10k rows costs a few ms (DESIGN §6), so
+``rr.log`` call costs ~40–110 µs while a column of 10k rows costs a few ms (docs/design.md §8.5), so
 per-tick logging would cost more than the physics. Static things (terrain, robot geometry)
 are logged once. Time is sim time on the ``sim_time`` timeline.
 """

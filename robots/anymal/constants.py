@@ -9,7 +9,7 @@ Sources:
                45.0 kg; the ~5 kg it lacks against [ANY-spec] (payload interface, cabling)
                is added to the base. Figures below were read off its kinematic tree at
                zero joint angles (the menagerie's rotated frames flattened to ours).
-    [DESIGN]   fieldsim DESIGN §4 and §6.
+    [design]   docs/design.md §4.2, §4.3, §8.1.
     [EST]      Our estimate, where no public figure exists (said why at the figure).
 """
 
@@ -19,7 +19,7 @@ from robots.base import Capabilities, SensorMount
 from robots.quadruped.builder import Link, QuadrupedDims
 from robots.quadruped.trot import TrotParams
 
-TOTAL_MASS = 50.0  # kg [ANY-spec], [DESIGN]
+TOTAL_MASS = 50.0  # kg [ANY-spec], [design]
 _LEG_MASS = 2.781 + 3.071 + 0.58842  # kg, hip + thigh + shank [MJM]
 _BASE_MASS = TOTAL_MASS - 4 * _LEG_MASS  # kg; [MJM] base 19.2035 + the ~5 kg difference
 _BASE_SCALE = _BASE_MASS / 19.2035
@@ -38,12 +38,12 @@ HIP_POS = (0.2999, 0.104, 0.0)  # m, HAA joint [MJM LF_HIP]
 # knee (0.1003) and foot (0.01305) offsets along the parallel HFE/KFE axes [MJM]:
 # foot at y = 0.30116 with the HAA axis at y = 0.104.
 HFE_OFFSET = (0.0599, 0.30116 - 0.104)
-KNEE_OFFSET = (0.0, -0.285)  # m, HFE to KFE [MJM LF_SHANK]; thigh 0.285 [DESIGN]
+KNEE_OFFSET = (0.0, -0.285)  # m, HFE to KFE [MJM LF_SHANK]; thigh 0.285 [design]
 FOOT_OFFSET = (0.08795, -0.31547)  # m, KFE to foot centre at zero angle [MJM LF foot]
-THIGH_LENGTH = 0.285  # m [MJM], [DESIGN]
-SHANK_LENGTH = 0.32750  # m, |FOOT_OFFSET|; [DESIGN] rounds it to 0.33
+THIGH_LENGTH = 0.285  # m [MJM], [design]
+SHANK_LENGTH = 0.32750  # m, |FOOT_OFFSET|; [design] rounds it to 0.33
 FOOT_RADIUS = 0.03  # m [MJM]
-FOOT_FRICTION = 0.8  # [MJM], [DESIGN]
+FOOT_FRICTION = 0.8  # [MJM], [design]
 
 HAA_RANGE = (-0.72, 0.49)  # rad, left legs (+ = outwards) [MJM LF_HAA]; right mirrored
 # ANYmal's HFE and KFE drives turn through full circles; [MJM] gives ±3π.
@@ -51,12 +51,12 @@ HFE_RANGE = (-9.42478, 9.42478)
 KFE_RANGE = (-9.42478, 9.42478)
 DRIVE_TORQUE = 80.0  # N m, every ANYdrive [MJM] forcerange
 
-KP = 300.0  # N m/rad [DESIGN] 250–300 (the heavier robot takes the top)
-KV = 6.0  # N m s/rad [DESIGN] 5–6
+KP = 300.0  # N m/rad [design] 250–300 (the heavier robot takes the top)
+KV = 6.0  # N m s/rad [design] 5–6
 ARMATURE = 0.04  # kg m² [EST] reflected rotor inertia of an ANYdrive (~50:1 harmonic)
 JOINT_DAMPING = 0.1  # N m s/rad [EST]; [MJM] uses 1.0 with frictionloss 0.1
 
-STAND_HEIGHT = 0.50  # m [DESIGN]
+STAND_HEIGHT = 0.50  # m [design]
 # m: feet under the HFE axes [MJM] in x; in y drawn in from the leg plane (0.301) so the
 # weight's lever about the HAA axis (y = 0.104) is 0.12 m, not 0.2 m: at 0.2 m a trot's
 # stance impacts (2-3 × body weight on two feet) exceed the 80 N m drives and the hips
@@ -124,7 +124,7 @@ CAPABILITIES = Capabilities(
     extras={"mass_kg": TOTAL_MASS},
 )
 
-# Gait [DESIGN] §6: duty 0.5, 8 cm step. Period 0.4 s, not the design's 0.5 s [EST]
+# Gait [design] §4.3, §8.1: duty 0.5, 8 cm step. Period 0.4 s, not the design's 0.5 s [EST]
 # tuned: at 0.5 s ANYmal's body rolled ±0.45 rad while turning at 0.8 m/s on the 10° slope
 # and fell in 2 of 4 start headings (slope_10deg, 120 s survival schedule), and once on
 # 5 cm steps; at 0.4 s it survived every heading on every terrain but the 10 cm steps.

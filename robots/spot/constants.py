@@ -14,7 +14,7 @@ Sources:
                bdaiinstitute/spot_ros2): link frames, link masses and inertias, joint
                ranges, foot sphere. Its total mass (50.3 kg) exceeds [BD-spec]; we scale its
                masses to 32.5 kg (factor ``MASS_SCALE``).
-    [DESIGN]   fieldsim DESIGN §4 and §6 (gains and gait that walked on this machine).
+    [design]   docs/design.md §4.2, §4.3, §8.1 (gains and gait that walked on this machine).
     [EST]      Our estimate, where no public figure exists (said why at the figure).
 """
 
@@ -49,10 +49,10 @@ HIP_POS = (0.29785, 0.055, 0.0)  # m, HX joint in the body frame [MJM fl_hip]
 HFE_OFFSET = (0.0, 0.1108)  # m, HX joint to HY axis [MJM fl_uleg]
 KNEE_OFFSET = (0.025, -0.32)  # m, HY axis to knee axis, zero pose [MJM fl_lleg]
 FOOT_OFFSET = (0.0, -0.3365)  # m, knee axis to foot centre [MJM foot class]
-THIGH_LENGTH = 0.3210  # m, |KNEE_OFFSET|; DESIGN §4 rounds it to 0.32
-SHANK_LENGTH = 0.3365  # m, |FOOT_OFFSET|; DESIGN §4 rounds it to 0.34
+THIGH_LENGTH = 0.3210  # m, |KNEE_OFFSET|; docs/design.md §4.2 rounds it to 0.32
+SHANK_LENGTH = 0.3365  # m, |FOOT_OFFSET|; docs/design.md §4.2 rounds it to 0.34
 FOOT_RADIUS = 0.036  # m [MJM]
-FOOT_FRICTION = 0.8  # [MJM], [DESIGN]
+FOOT_FRICTION = 0.8  # [MJM], [design]
 
 HAA_RANGE = (-0.785398, 0.785398)  # rad, HX ±45° [BD-spec], [MJM]
 HFE_RANGE = (-0.898845, 2.29511)  # rad, HY [MJM] (= 50° bias ± ~91° [BD-spec])
@@ -65,12 +65,12 @@ HY_TORQUE = 51 * 0.88  # N m [BD-joint]
 # its peak.
 KN_TORQUE = 113.0
 
-KP = 250.0  # N m/rad [DESIGN] 250–300
-KV = 5.0  # N m s/rad [DESIGN] 5–6
+KP = 250.0  # N m/rad [design] 250–300
+KV = 5.0  # N m s/rad [design] 5–6
 ARMATURE = 0.02  # kg m² [EST] reflected rotor inertia of a 51:1 gearmotor (~8e-6 × 51²)
 JOINT_DAMPING = 0.1  # N m s/rad [EST] small passive drive friction
 
-STAND_HEIGHT = 0.50  # m, base above ground [DESIGN]; [MJM] home keyframe 0.46
+STAND_HEIGHT = 0.50  # m, base above ground [design]; [MJM] home keyframe 0.46
 STAND_FOOT = (0.29785, 0.1658)  # m, feet under the hips (HIP_POS + HFE_OFFSET) [MJM]
 
 LIDAR_POS = (
@@ -149,7 +149,7 @@ CAPABILITIES = Capabilities(
     extras={"mass_kg": TOTAL_MASS, "max_step_height_m": 0.3},  # step height [BD-spec]
 )
 
-# Gait [DESIGN] §6: 0.5 s period, duty 0.5, 8 cm step worked to 1.5 m/s; at 1.6 m/s the
+# Gait [design] §4.3, §8.1: 0.5 s period, duty 0.5, 8 cm step worked to 1.5 m/s; at 1.6 m/s the
 # stride is shortened in time (period scales down to 0.4 s) so the step stays reachable.
 GAIT = TrotParams(
     period_slow=0.5,
