@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -98,6 +99,12 @@ class OracleCoordinator:
         self.paths: dict[str, PathCostProvider] = dict(paths or {})
         self.assigned: dict[str, tuple[str, float]] = {}
 
+    def join(self, robot_id: str, profile: RobotProfile, path: PathCostProvider | None = None) -> None:
+        """A robot joins the assignment with its profile and (optionally) its path costs."""
+        self.profiles[robot_id] = profile
+        if path is not None:
+            self.paths[robot_id] = path
+
     def update(self, states: dict[str, EstState], tasks: list[tuple[str, str, float, float]],
                executing: dict[str, str | None]) -> None:
         """Recompute the assignment.
@@ -155,18 +162,111 @@ class OraclePlanner:
                               EstState(t.x, t.y, ctx.state.battery, ctx.state.health))])
 
 
-_REGISTRY: dict[str, Callable[..., Planner]] = {
-    "paper": PaperPlanner,
-    "uncoordinated": UncoordinatedPlanner,
-    "greedy": GreedyPlanner,
-    "nearest": NearestPlanner,
-    "oracle": OraclePlanner,
-}
+# ---------------------------------------------------------------------------- registry
+# Every factory takes the same keywords (``path``, ``depth``, ``coordinator``, plus its
+# planner's own options) and ignores the ones its planner does not use, so callers can pass
+# all three uniformly.
+
+
+def _paper(*, path: PathCostProvider | None = None, depth: int = 3,
+           coordinator: OracleCoordinator | None = None, **kw: Any) -> Planner:
+    return PaperPlanner(depth=depth, path=path, **kw)
+
+
+def _depth_one(cls: type[_DepthOnePlanner]) -> Callable[..., Planner]:
+    def factory(*, path: PathCostProvider | None = None, depth: int = 3,
+                coordinator: OracleCoordinator | None = None, **kw: Any) -> Planner:
+        return cls(path=path, **kw)
+
+    factory.__name__ = f"make_{cls.name}"
+    return factory
+
+
+def _oracle(*, path: PathCostProvider | None = None, depth: int = 3,
+            coordinator: OracleCoordinator | None = None, **kw: Any) -> Planner:
+    if coordinator is None:
+        raise ValueError("planner 'oracle' needs coordinator= (an OracleCoordinator)")
+    return OraclePlanner(coordinator, **kw)
+
+
+@dataclass(frozen=True)
+class PlannerInfo:
+    """A registered planner.
+
+    Attributes:
+        name: Registry name (scenario ``planner.name``, CLI ``--planner``).
+        factory: ``factory(*, path=None, depth=3, coordinator=None, **kw) -> Planner``.
+        centralized: Needs an :class:`OracleCoordinator` (perfect, instant knowledge of every
+            robot and task; perfect comms) rather than only the robot's own replica.
+    """
+
+    name: str
+    factory: Callable[..., Planner]
+    centralized: bool = False
+
+
+_REGISTRY: dict[str, PlannerInfo] = {}
+_BUILTIN: frozenset[str] = frozenset()
+
+
+def register_planner(name: str, factory: Callable[..., Planner], *, centralized: bool = False,
+                     replace: bool = False) -> PlannerInfo:
+    """Add a planner to the registry.
+
+    Args:
+        name: The planner's name.
+        factory: Called as ``factory(path=..., depth=..., coordinator=..., **options)``; it
+            must accept those three keywords (and ignore the ones it does not need).
+        centralized: True for a planner that needs the coordinator (like ``oracle``).
+        replace: Allow replacing an entry (never one that ships).
+
+    Raises:
+        ValueError: The name is taken, or ``factory`` is not callable.
+    """
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"planner name must be a non-empty string, got {name!r}")
+    if not callable(factory):
+        raise ValueError(f"planner {name!r}: factory must be callable, got {factory!r}")
+    if name in _REGISTRY and (not replace or name in _BUILTIN):
+        raise ValueError(f"planner {name!r} is already registered")
+    info = PlannerInfo(name, factory, bool(centralized))
+    _REGISTRY[name] = info
+    return info
+
+
+def unregister_planner(name: str) -> None:
+    """Remove a registered planner (for tests); the planners that ship cannot be removed."""
+    if name in _BUILTIN:
+        raise ValueError(f"planner {name!r} ships with fieldsim and cannot be unregistered")
+    planner_info(name)  # raises for an unknown name
+    del _REGISTRY[name]
+
+
+register_planner("paper", _paper)
+register_planner("uncoordinated", _depth_one(UncoordinatedPlanner))
+register_planner("greedy", _depth_one(GreedyPlanner))
+register_planner("nearest", _depth_one(NearestPlanner))
+register_planner("oracle", _oracle, centralized=True)
+_BUILTIN = frozenset(_REGISTRY)
 
 
 def planner_names() -> list[str]:
-    """Names accepted by :func:`make_planner`."""
+    """Names accepted by :func:`make_planner`, sorted."""
     return sorted(_REGISTRY)
+
+
+def planner_info(name: str) -> PlannerInfo:
+    """The registry entry of planner ``name`` (``.centralized``: needs the coordinator).
+
+    Raises:
+        ValueError: For an unknown name (the message lists the known ones).
+    """
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown planner {name!r}; expected one of: {', '.join(planner_names())}"
+        ) from None
 
 
 def make_planner(name: str, **kwargs: Any) -> Planner:
@@ -174,13 +274,12 @@ def make_planner(name: str, **kwargs: Any) -> Planner:
 
     Args:
         name: One of :func:`planner_names`.
-        **kwargs: Passed to the planner's constructor (``oracle`` needs ``coordinator``).
+        **kwargs: ``path=``, ``depth=`` (paper), ``coordinator=`` (centralized planners:
+            oracle) and any planner-specific options; a planner ignores the three common
+            keywords it does not use.
 
     Raises:
-        ValueError: For an unknown name (the message lists the known ones).
+        ValueError: For an unknown name (the message lists the known ones), or a
+            centralized planner without ``coordinator``.
     """
-    try:
-        cls = _REGISTRY[name]
-    except KeyError:
-        raise ValueError(f"unknown planner {name!r}; known: {planner_names()}") from None
-    return cls(**kwargs)
+    return planner_info(name).factory(**kwargs)

@@ -41,6 +41,10 @@ class Status:
     CANCELLED = "cancelled"
 
 
+#: Display colour of a task kind that declares none.
+DEFAULT_KIND_COLOR: tuple[int, int, int] = (200, 200, 200)
+
+
 @dataclass(frozen=True, slots=True)
 class KindSpec:
     """Properties shared by every task of a kind.
@@ -49,11 +53,13 @@ class KindSpec:
         name: The kind's name as it appears in task records.
         default_duration_s: Execution time at the task's position when none is given.
         description: One line for logs and docs.
+        color: Display colour of its tasks (RGB, 0..255).
     """
 
     name: str
     default_duration_s: float
     description: str = ""
+    color: tuple[int, int, int] = DEFAULT_KIND_COLOR
 
 
 #: The one place task kinds are registered; index order is stable (used in numpy arrays).
@@ -61,13 +67,20 @@ _KINDS: dict[str, KindSpec] = {}
 _KIND_INDEX: dict[str, int] = {}
 
 
-def register_kind(name: str, default_duration_s: float = 0.0, description: str = "") -> KindSpec:
+def register_kind(name: str, default_duration_s: float = 0.0, description: str = "",
+                  color: tuple[int, int, int] = DEFAULT_KIND_COLOR) -> KindSpec:
     """Register a task kind (idempotent for an identical spec).
+
+    This is the public way to add a kind, from a plug-in or a test (which can take it out
+    again with :func:`unregister_kind`). A robot does tasks of a kind only if its
+    ``Capabilities.task_kinds`` lists it, and the robot's behaviour for it lives in
+    ``autonomy/agent.py``.
 
     Args:
         name: Kind name, e.g. ``"exploration"``.
         default_duration_s: Execution time used when a task does not give one.
         description: Human-readable description.
+        color: Display colour (RGB, 0..255).
 
     Returns:
         The registered spec.
@@ -75,7 +88,10 @@ def register_kind(name: str, default_duration_s: float = 0.0, description: str =
     Raises:
         ValueError: If ``name`` is already registered with a different spec.
     """
-    spec = KindSpec(name, float(default_duration_s), description)
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"task kind name must be a non-empty string, got {name!r}")
+    spec = KindSpec(name, float(default_duration_s), description,
+                    tuple(int(c) for c in color))  # type: ignore[arg-type]
     old = _KINDS.get(name)
     if old is not None:
         if old != spec:
@@ -110,11 +126,40 @@ def kind_names() -> list[str]:
     return list(_KIND_INDEX)
 
 
-register_kind("exploration", 2.0, "go to a frontier viewpoint and look")
-register_kind("rock_candidate", 5.0, "approach a detected rock and take a context image")
-register_kind("rock_analysis", 30.0, "grind, close-up image and X-ray spectrometer on a rock")
-register_kind("ground_analysis", 20.0, "measure the soil (titanium oxide) at a grid point")
-register_kind("recharge", 60.0, "return to the base station and charge")
+def kind_color(name: str) -> tuple[int, int, int]:
+    """Display colour of a kind; :data:`DEFAULT_KIND_COLOR` for an unregistered one."""
+    spec = _KINDS.get(name)
+    return DEFAULT_KIND_COLOR if spec is None else spec.color
+
+
+def unregister_kind(name: str) -> None:
+    """Remove a kind added at run time (for tests); the kinds that ship cannot be removed.
+
+    The remaining kinds keep their order; kinds registered after ``name`` move down one
+    index, so arrays built before the call (task databases, profiles) must not be reused.
+
+    Raises:
+        ValueError: ``name`` ships with fieldsim.
+        KeyError: ``name`` is not registered.
+    """
+    if name in _BUILTIN_KINDS:
+        raise ValueError(f"task kind {name!r} ships with fieldsim and cannot be unregistered")
+    kind_spec(name)  # raises with the list of names
+    del _KINDS[name]
+    order = [k for k in _KIND_INDEX if k != name]
+    _KIND_INDEX.clear()
+    _KIND_INDEX.update({k: i for i, k in enumerate(order)})
+
+
+register_kind("exploration", 2.0, "go to a frontier viewpoint and look", (80, 200, 255))
+register_kind("rock_candidate", 5.0, "approach a detected rock and take a context image",
+              (255, 170, 40))
+register_kind("rock_analysis", 30.0, "grind, close-up image and X-ray spectrometer on a rock",
+              (230, 60, 60))
+register_kind("ground_analysis", 20.0, "measure the soil (titanium oxide) at a grid point",
+              (170, 90, 230))
+register_kind("recharge", 60.0, "return to the base station and charge", (60, 220, 90))
+_BUILTIN_KINDS = frozenset(_KINDS)
 
 
 def make_task_id(creator: str, counter: int) -> str:

@@ -11,11 +11,24 @@ from __future__ import annotations
 
 from autonomy.seeding import stream
 from missions.scenario import FaultSpec, Scenario
+from robots.registry import capabilities
+from sim.faults import NETWORK_FAULTS, ROBOT_FAULTS
 
-NETWORK_KINDS = (
-    "partition", "isolate", "extra_delay", "bandwidth_collapse", "duplication", "blackout_storm",
-)
-ROBOT_KINDS = ("actuator_damage", "battery_drop", "lidar_dropout", "lidar_noise", "reboot")
+#: The network faults the nemesis draws from (all of them, in ``sim.faults`` order).
+NETWORK_KINDS = NETWORK_FAULTS
+#: The robot faults it draws from; a death is drawn apart (at most one, never the last
+#: explorer).
+ROBOT_KINDS = tuple(k for k in ROBOT_FAULTS if k != "robot_death")
+
+
+def _is_explorer(kind: str) -> bool:
+    """Whether a robot kind is an explorer the nemesis may kill.
+
+    An explorer explores and carries no arm: the arm robot (the husky) also explores, but
+    its instruments are the only ones, so the nemesis never kills it.
+    """
+    cap = capabilities(kind)
+    return "exploration" in cap.task_kinds and not cap.arm
 
 
 def random_faults(scenario: Scenario, seed: int, duration_s: float) -> list[FaultSpec]:
@@ -28,7 +41,7 @@ def random_faults(scenario: Scenario, seed: int, duration_s: float) -> list[Faul
     """
     rng = stream(seed, "chaos")
     names = [r.name for r in scenario.team]
-    explorers = [r.name for r in scenario.team if r.kind in ("spot", "anymal")]
+    explorers = [r.name for r in scenario.team if _is_explorer(r.kind)]
     latest_end = 0.85 * duration_s
     faults: list[FaultSpec] = []
 

@@ -51,22 +51,10 @@ def _user_error_types() -> tuple[type[BaseException], ...]:
     return tuple(types)
 
 
-def _positive(text: str) -> float:
-    """An argparse type: a positive finite number (argparse names the option)."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    # isfinite: "inf" would run forever, and "nan" compares false with everything.
-    if not (v > 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"expected a positive finite number, got {text}")
-    return v
-
-
 def _load_world(name_or_path: str, seed: int):
-    from worlds.generators import WORLDS, make_world
+    from worlds.generators import make_world, world_names
 
-    if name_or_path in WORLDS:
+    if name_or_path in world_names():
         return make_world(name_or_path, seed)
     p = Path(name_or_path)
     if p.suffix:
@@ -203,12 +191,19 @@ def build_parser() -> argparse.ArgumentParser:
         prog="fieldsim",
         description="MuJoCo physics testbed for autonomous heterogeneous robot teams.",
     )
+    from missions import commands
+    from missions.commands import _positive, _seed
+
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     d = sub.add_parser("drive", help="drive one robot on a world with a velocity goal")
-    d.add_argument("--robot", default="spot", help="robot kind (spot, anymal, husky)")
-    d.add_argument("--world", default="flat", help="world name or terrain file (.npz/.obj/...)")
-    d.add_argument("--seed", type=int, default=0)
+    from robots.registry import names as robot_names
+    from worlds.generators import world_names
+
+    d.add_argument("--robot", default="spot", help=f"robot kind ({', '.join(robot_names())})")
+    d.add_argument("--world", default="flat",
+                   help=f"world ({', '.join(world_names())}) or terrain file (.npz/.obj/...)")
+    d.add_argument("--seed", type=_seed, default=0)
     d.add_argument("--vx", type=float, default=0.5, help="forward speed goal, m/s")
     d.add_argument("--vy", type=float, default=0.0, help="lateral speed goal, m/s")
     d.add_argument("--wz", type=float, default=0.0, help="yaw-rate goal, rad/s")
@@ -228,11 +223,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     f = sub.add_parser("fuzz", help="fuzz the message decoder and the task node")
     f.add_argument("--inputs", type=int, default=100_000)
-    f.add_argument("--seed", type=int, default=0)
+    f.add_argument("--seed", type=_seed, default=0)
     f.add_argument("--json", action="store_true")
     f.set_defaults(fn=cmd_fuzz)
-
-    from missions import commands
 
     commands.add_subcommands(sub)
     return p

@@ -15,23 +15,41 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 
-def _seeds(text: str) -> list[int]:
-    """Parse ``1-5`` or ``1,3,7`` (or a mix) into seeds."""
-    out: list[int] = []
+def _seed(text: str) -> int:
+    """An argparse type: a seed, a whole number in ``0 .. 2**32 - 1`` (never masked)."""
+    from missions.scenario import check_seed
+
     try:
-        for part in text.split(","):
-            part = part.strip()
-            if "-" in part:
-                a, b = part.split("-", 1)
-                lo, hi = int(a), int(b)
-                if hi < lo:
-                    raise ValueError
-                out.extend(range(lo, hi + 1))
-            elif part:
-                out.append(int(part))
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"--seeds: expected seeds like '1-5' or '1,3,7', got {text!r}") from None
+        return check_seed(int(text))
+    except ValueError as exc:
+        msg = str(exc) if "seed" in str(exc) else f"expected a whole number, got {text!r}"
+        raise argparse.ArgumentTypeError(msg) from None
+
+
+def _seeds(text: str) -> list[int]:
+    """Parse ``1-5`` or ``1,3,7`` (or a mix) into seeds, each in ``0 .. 2**32 - 1``."""
+    import re
+
+    from missions.scenario import SEED_MAX
+
+    out: list[int] = []
+    for part in (p.strip() for p in text.split(",")):
+        if not part:
+            continue
+        m = re.fullmatch(r"(-?\d+)(?:\s*-\s*(-?\d+))?", part)
+        lo = int(m.group(1)) if m else 0
+        hi = int(m.group(2)) if m and m.group(2) is not None else lo
+        if m is None or hi < lo:
+            raise argparse.ArgumentTypeError(
+                f"--seeds: expected seeds like '1-5' or '1,3,7', got {text!r}")
+        for s in (lo, hi):
+            if not 0 <= s <= SEED_MAX:
+                raise argparse.ArgumentTypeError(
+                    f"--seeds: expected seeds in 0..{SEED_MAX}, got {s} in {text!r}")
+        if hi - lo >= 100_000:
+            raise argparse.ArgumentTypeError(
+                f"--seeds: the range {part!r} has more than 100000 seeds")
+        out.extend(range(lo, hi + 1))
     if not out:
         raise argparse.ArgumentTypeError("--seeds: expected at least one seed")
     return out
@@ -48,24 +66,33 @@ def _fraction(text: str) -> float:
 
 
 def _positive(text: str) -> float:
+    """An argparse type: a positive finite number (the schema's check; argparse names the
+    option)."""
+    from missions.scenario import check_positive
+
     try:
         v = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
-    return v
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    try:
+        return check_positive(v)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-PLANNERS = ("paper", "greedy", "uncoordinated", "nearest", "oracle")
+def _planner_names() -> list[str]:
+    from autonomy.baselines import planner_names
+
+    return planner_names()
 
 
 def _planners(text: str) -> list[str]:
+    known = _planner_names()
     names = [p.strip() for p in text.split(",") if p.strip()]
-    bad = [p for p in names if p not in PLANNERS]
+    bad = [p for p in names if p not in known]
     if bad or not names:
         raise argparse.ArgumentTypeError(
-            f"--planners: unknown {bad or text!r}; expected names from {', '.join(PLANNERS)}")
+            f"--planners: unknown {bad or text!r}; expected names from {', '.join(known)}")
     return names
 
 
@@ -81,8 +108,8 @@ def add_subcommands(sub) -> None:
     """Register the mission subcommands on the CLI's subparsers."""
     r = sub.add_parser("run", help="run a mission headless")
     r.add_argument("mission", help="shipped mission name (see `fieldsim missions`) or YAML file")
-    r.add_argument("--seed", type=int, help="scenario seed override")
-    r.add_argument("--planner", choices=PLANNERS, help="planner override")
+    r.add_argument("--seed", type=_seed, help="scenario seed override")
+    r.add_argument("--planner", choices=_planner_names(), help="planner override")
     r.add_argument("--out", default="out/run", help="output directory")
     r.add_argument("--no-record", action="store_true", help="skip the Rerun recording")
     r.add_argument("--quiet", action="store_true", help="no progress line or table")
@@ -110,14 +137,15 @@ def add_subcommands(sub) -> None:
 
     e = sub.add_parser("explore", help="frontier exploration only, in physics")
     e.add_argument("--world", default="lunar", choices=["lunar", "desert"])
-    e.add_argument("--robots", default="spot,anymal", help="comma-separated: spot, anymal, husky")
+    e.add_argument("--robots", default="spot,anymal",
+                   help="comma-separated robots of the ESRIC team: spot, anymal, husky")
     e.add_argument("--duration", type=_positive, default=900.0)
-    e.add_argument("--seed", type=int, default=1)
+    e.add_argument("--seed", type=_seed, default=1)
     e.add_argument("--out", default="out/explore")
     e.add_argument("--no-record", action="store_true")
     e.add_argument("--quiet", action="store_true")
     e.add_argument("--stop-at-coverage", type=_fraction, metavar="F")
-    e.add_argument("--planner", choices=PLANNERS, default="nearest",
+    e.add_argument("--planner", choices=_planner_names(), default="nearest",
                    help="task allocation (default: nearest frontier)")
     e.set_defaults(fn=cmd_explore)
 
@@ -321,13 +349,13 @@ def cmd_explore(args: argparse.Namespace) -> int:
     from missions.scenario import load_scenario
 
     names = [r.strip() for r in args.robots.split(",") if r.strip()]
-    known = {"spot", "anymal", "husky"}
+    base = load_scenario("esric")
+    known = [r.name for r in base.team]  # explore runs with robots of the ESRIC team
     bad = [r for r in names if r not in known]
     if bad or not names:
         from missions.cli import UserError
 
         raise UserError(f"--robots: unknown {bad or args.robots!r}; expected names from {sorted(known)}")
-    base = load_scenario("esric")
     team = [r for r in base.team if r.name in names]
     for r in team:
         # Exploration only: every robot explores, at its own top speed.

@@ -4,23 +4,108 @@ A scenario is YAML validated against typed models (pydantic, ``extra="forbid"``)
 unknown key, a wrong type or an out-of-range value is reported with its path, e.g.
 ``team[1].weights.path: expected a number, got 'fast'``. Geometry that cannot work (a start
 pose outside the world, an arena outside the terrain) is checked too.
+
+Names are checked against the registries, the one list of each (so a kind added at run time
+with its ``register...()`` validates too): robot kinds (``robots.registry``), planners
+(``autonomy.baselines``), worlds (``worlds.generators``), fault kinds (``sim.faults``) and
+task kinds (``autonomy.tasks``), e.g.
+``esric.yaml: team[1].kind: unknown robot 'spott'; expected one of: anymal, husky, spot``.
+No number may be infinite or NaN (a YAML ``1e309`` is inf), and seeds are unsigned 32-bit.
 """
 
 from __future__ import annotations
 
 import copy
+import math
 import re
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
+
+from autonomy.seeding import SEED_MAX  # seeds are unsigned 32-bit; never masked
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 
+
+def check_positive(value: float) -> float:
+    """A positive, finite number (the schema's ``Pos`` fields and the CLI's options).
+
+    Raises:
+        ValueError: ``value`` is not > 0, or is infinite or NaN.
+    """
+    v = float(value)
+    # isfinite: "inf" would run forever, and "nan" compares false with everything.
+    if not (v > 0 and math.isfinite(v)):
+        raise ValueError(f"expected a positive finite number, got {value!r}")
+    return v
+
+
+def check_seed(value: int) -> int:
+    """A seed in ``0 .. 2**32 - 1``.
+
+    Raises:
+        ValueError: Out of range (never masked).
+    """
+    if not 0 <= value <= SEED_MAX:
+        raise ValueError(f"expected a seed in 0..{SEED_MAX}, got {value!r}")
+    return value
+
+
+def _one_of(what: str, name: str, known: list[str]) -> str:
+    return f"unknown {what} {name!r}; expected one of: {', '.join(known)}"
+
+
+def _robot_kind(name: str) -> str:
+    from robots import registry
+
+    if name not in registry.names():
+        raise ValueError(_one_of("robot", name, registry.names()))
+    return name
+
+
+def _planner_name(name: str) -> str:
+    from autonomy.baselines import planner_names
+
+    if name not in planner_names():
+        raise ValueError(_one_of("planner", name, planner_names()))
+    return name
+
+
+def _world_name(name: str) -> str:
+    from worlds.generators import world_names
+
+    if name not in world_names():
+        raise ValueError(_one_of("world", name, world_names()))
+    return name
+
+
+def _fault_kind(name: str) -> str:
+    from sim.faults import fault_names
+
+    if name not in fault_names():
+        raise ValueError(_one_of("fault kind", name, fault_names()))
+    return name
+
+
 NonNeg = Annotated[float, Field(ge=0)]
-Pos = Annotated[float, Field(gt=0)]
+Pos = Annotated[float, AfterValidator(check_positive)]
 Frac = Annotated[float, Field(ge=0, le=1)]
+Seed = Annotated[int, AfterValidator(check_seed)]
+RobotKind = Annotated[str, AfterValidator(_robot_kind)]
+PlannerName = Annotated[str, AfterValidator(_planner_name)]
+WorldName = Annotated[str, AfterValidator(_world_name)]
+FaultKind = Annotated[str, AfterValidator(_fault_kind)]
 
 
 class ScenarioError(ValueError):
@@ -28,15 +113,16 @@ class ScenarioError(ValueError):
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_default=True)
+    # allow_inf_nan=False: every float of every model (nested models, tuples, lists and
+    # dict values included) must be finite.
+    model_config = ConfigDict(extra="forbid", validate_default=True, allow_inf_nan=False)
 
 
 class WorldSpec(_Strict):
     """Which world to generate (or load) and how big."""
 
-    generator: Literal["lunar", "desert", "flat", "bumps_10cm", "bumps_20cm", "slope_10deg",
-                       "steps_5cm", "steps_10cm"] = "lunar"
-    seed: int | None = None
+    generator: WorldName = "lunar"
+    seed: Seed | None = None
     size_m: Annotated[float, Field(ge=10, le=400)] = 52.0
     resolution_m: Annotated[float, Field(ge=0.02, le=1.0)] = 0.1
     craters: Annotated[int, Field(ge=0, le=200)] = 9
@@ -80,19 +166,39 @@ class RobotEntry(_Strict):
     """One robot of the team."""
 
     name: Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]*$")]
-    kind: Literal["spot", "anymal", "husky"]
+    kind: RobotKind
     start: Pose2D
     weights: Weights = Weights()
     type_values: dict[str, float] = Field(default_factory=dict)
     battery_start: Frac = 1.0
     lidar: LidarSpec = LidarSpec()
 
+    @field_validator("type_values")
+    @classmethod
+    def _known_kinds(cls, tv: dict[str, float], info: ValidationInfo) -> dict[str, float]:
+        from autonomy.tasks import kind_names
+        from robots import registry
+
+        known = kind_names()
+        bad = [k for k in tv if k not in known]
+        if bad:
+            raise ValueError(_one_of("task kind", bad[0], known))
+        kind = info.data.get("kind")  # absent when the kind itself was invalid
+        if kind is None:
+            return tv
+        can = registry.capabilities(kind).task_kinds
+        cannot = [k for k in tv if k not in can]
+        if cannot:
+            raise ValueError(f"a {kind} cannot do task kind {cannot[0]!r}; it can do: "
+                             f"{', '.join(can)}")
+        return tv
+
 
 class LinkSpec(_Strict):
     """A class of network link."""
 
     latency_s: NonNeg = 0.05
-    bandwidth_bps: Annotated[float, Field(gt=0)] = 250_000.0
+    bandwidth_bps: Pos = 250_000.0
     loss: Frac = 0.0
     duplication: Frac = 0.0
     reorder: Frac = 0.0
@@ -139,7 +245,7 @@ class OperatorSpec(_Strict):
 class PlannerSpec(_Strict):
     """The task planner every robot runs."""
 
-    name: Literal["paper", "greedy", "uncoordinated", "nearest", "oracle"] = "paper"
+    name: PlannerName = "paper"
     depth: Annotated[int, Field(ge=1, le=8)] = 3
     period_s: Pos = 1.0
     lease_s: Pos = 30.0
@@ -175,11 +281,7 @@ class MappingSpec(_Strict):
 class FaultSpec(_Strict):
     """One fault injected at a sim time."""
 
-    kind: Literal[
-        "robot_death", "actuator_damage", "battery_drop", "lidar_dropout", "lidar_noise",
-        "partition", "isolate", "extra_delay", "bandwidth_collapse", "duplication",
-        "blackout_storm", "reboot",
-    ]
+    kind: FaultKind
     at_s: NonNeg
     robot: str | None = None
     duration_s: Pos | None = None
@@ -200,7 +302,7 @@ class Scenario(_Strict):
 
     name: Annotated[str, Field(min_length=1)]
     description: str = ""
-    seed: int = 1
+    seed: Seed = 1
     duration_s: Pos = 14_400.0
     world: WorldSpec = WorldSpec()
     arena: list[tuple[float, float]] | None = None
@@ -235,6 +337,7 @@ class Scenario(_Strict):
 _TYPE_WORDS = {
     "float_parsing": "expected a number",
     "float_type": "expected a number",
+    "finite_number": "expected a finite number",
     "int_parsing": "expected a whole number",
     "int_type": "expected a whole number",
     "int_from_float": "expected a whole number",

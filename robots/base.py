@@ -18,6 +18,9 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
+#: Display colour of a robot that declares none.
+DEFAULT_COLOR: tuple[int, int, int] = (180, 180, 180)
+
 
 @dataclass(frozen=True)
 class SensorMount:
@@ -48,6 +51,14 @@ class Capabilities:
         camera: Camera mount on the base body.
         stand_height: Nominal base height above the ground, metres.
         legged: Whether it walks (True) or drives (False).
+        extras: Further figures (mass, reach, ...), by name.
+        arm: Whether it carries the arm and the instruments (grinder, close-up camera, XRF).
+        damage_actuators: Actuator-name prefixes (after the robot's scene prefix) that an
+            ``actuator_damage`` fault weakens (one leg, or one side's wheels).
+        color: Display colour (RGB, 0..255).
+        role: Short role text for tables and docs, e.g. ``"fast explorer"``.
+        speed_margin: Fraction of ``top_speed`` the autonomy commands, in (0, 1].
+        yaw_margin: Fraction of ``top_yaw_rate`` the autonomy commands, in (0, 1].
     """
 
     kind: str
@@ -62,6 +73,12 @@ class Capabilities:
     stand_height: float
     legged: bool = True
     extras: dict[str, float] = field(default_factory=dict)
+    arm: bool = False
+    damage_actuators: tuple[str, ...] = ()
+    color: tuple[int, int, int] = DEFAULT_COLOR
+    role: str = ""
+    speed_margin: float = 1.0
+    yaw_margin: float = 0.6
 
     @property
     def endurance_s(self) -> float:

@@ -26,6 +26,32 @@ import numpy as np
 
 from autonomy.network import MC, SimNetwork
 
+#: The one list of fault kinds (the scenario schema and the chaos nemesis read it), in a
+#: fixed order (chaos draws from it): kind → what it acts on, ``"robot"`` or ``"network"``.
+FAULT_KINDS: dict[str, str] = {
+    "robot_death": "robot",
+    "actuator_damage": "robot",
+    "battery_drop": "robot",
+    "lidar_dropout": "robot",
+    "lidar_noise": "robot",
+    "reboot": "robot",
+    "partition": "network",
+    "isolate": "network",
+    "extra_delay": "network",
+    "bandwidth_collapse": "network",
+    "duplication": "network",
+    "blackout_storm": "network",
+}
+#: Faults on one robot (``FaultSpec.robot`` names it; ``isolate`` names one too).
+ROBOT_FAULTS: tuple[str, ...] = tuple(k for k, v in FAULT_KINDS.items() if v == "robot")
+#: Faults on the network's links.
+NETWORK_FAULTS: tuple[str, ...] = tuple(k for k, v in FAULT_KINDS.items() if v == "network")
+
+
+def fault_names() -> list[str]:
+    """Every fault kind, in :data:`FAULT_KINDS` order."""
+    return list(FAULT_KINDS)
+
 
 @dataclass
 class ActiveFault:

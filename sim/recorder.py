@@ -17,17 +17,12 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from robots.base import DEFAULT_COLOR
 from sim.scene import Scene
 from worlds.io import grid_to_mesh
 from worlds.terrain import HeightGrid, World
 
 TIMELINE = "sim_time"
-ROBOT_COLORS = {
-    "spot": (250, 200, 40),
-    "anymal": (220, 70, 40),
-    "husky": (60, 140, 230),
-}
-DEFAULT_COLOR = (180, 180, 180)
 
 
 def _xyzw(wxyz: np.ndarray) -> np.ndarray:
@@ -42,12 +37,19 @@ def decimate(grid: HeightGrid, max_cells: int) -> HeightGrid:
     return HeightGrid(grid.heights[::step, ::step], grid.resolution * step, grid.origin)
 
 
-def robot_color(name: str) -> tuple[int, int, int]:
-    """Display colour of a robot, by the kind its name starts with."""
-    for kind, c in ROBOT_COLORS.items():
-        if name.startswith(kind):
-            return c
-    return DEFAULT_COLOR
+def robot_color(name_or_kind: str) -> tuple[int, int, int]:
+    """Display colour of a robot: its kind's ``Capabilities.color``.
+
+    ``name_or_kind`` is a robot kind (``"husky"``) or a robot name that starts with its
+    kind (``"spot2"``; the longest registered kind that is a prefix wins); anything else
+    gets :data:`DEFAULT_COLOR`.
+    """
+    from robots import registry
+
+    kinds = [k for k in registry.names() if name_or_kind.startswith(k)]
+    if not kinds:
+        return DEFAULT_COLOR
+    return tuple(registry.capabilities(max(kinds, key=len)).color)
 
 
 @dataclass

@@ -270,8 +270,42 @@ WORLDS: dict[str, Callable[[int], World]] = {
 TEST_TERRAINS = ("flat", "bumps_10cm", "bumps_20cm", "slope_10deg", "steps_5cm", "steps_10cm")
 
 
+_BUILTIN_WORLDS = frozenset(WORLDS)
+
+
 class UnknownWorldError(ValueError):
     """Raised for a world name that no generator has."""
+
+
+def world_names() -> list[str]:
+    """Names of the registered world generators (the one list: schema, CLI, tests), sorted."""
+    return sorted(WORLDS)
+
+
+def register_world(name: str, fn: Callable[[int], World], *, replace: bool = False) -> None:
+    """Add a world generator ``fn(seed) -> World`` under ``name`` (a plug-in, a test).
+
+    Raises:
+        ValueError: The name is taken (and ``replace`` is False, or it ships), or ``fn`` is
+            not callable.
+    """
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"world name must be a non-empty string, got {name!r}")
+    if not callable(fn):
+        raise ValueError(f"world {name!r}: the generator must be callable, got {fn!r}")
+    if name in WORLDS and (not replace or name in _BUILTIN_WORLDS):
+        raise ValueError(f"world {name!r} is already registered")
+    WORLDS[name] = fn
+
+
+def unregister_world(name: str) -> None:
+    """Remove a world added at run time (for tests); the worlds that ship cannot be removed."""
+    if name in _BUILTIN_WORLDS:
+        raise ValueError(f"world {name!r} ships with fieldsim and cannot be unregistered")
+    if name not in WORLDS:
+        raise UnknownWorldError(
+            f"unknown world {name!r}; expected one of: {', '.join(world_names())}")
+    del WORLDS[name]
 
 
 def make_world(name: str, seed: int = 0) -> World:
@@ -284,7 +318,7 @@ def make_world(name: str, seed: int = 0) -> World:
         gen = WORLDS[name]
     except KeyError:
         raise UnknownWorldError(
-            f"unknown world {name!r}; expected one of: {', '.join(sorted(WORLDS))}"
+            f"unknown world {name!r}; expected one of: {', '.join(world_names())}"
         ) from None
     return gen(seed)
 

@@ -122,6 +122,14 @@ CAPABILITIES = Capabilities(
     stand_height=STAND_HEIGHT,
     legged=True,
     extras={"mass_kg": TOTAL_MASS},
+    arm=False,
+    damage_actuators=("LF_",),  # one leg: the left front
+    color=(220, 70, 40),
+    role="explorer",
+    # Autonomy keeps a margin below the controller's limits: turning fast, or trotting at
+    # full speed on crater walls, was where the quadrupeds fell.
+    speed_margin=0.85,
+    yaw_margin=0.6,
 )
 
 # Gait [design] §4.3, §8.1: duty 0.5, 8 cm step. Period 0.4 s, not the design's 0.5 s [EST]

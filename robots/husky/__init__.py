@@ -32,6 +32,12 @@ CAPABILITIES = Capabilities(
     stand_height=_C.STAND_HEIGHT,
     legged=False,
     extras={"arm_power_typical_w": 350.0, "arm_reach_m": 1.3, "mass_kg": _C.MASS + _C.ARM_MASS},
+    arm=True,
+    damage_actuators=("wheel_f",),  # the front wheels
+    color=(60, 140, 230),
+    role="scientist (arm, grinder, XRF)",
+    speed_margin=1.0,
+    yaw_margin=0.6,
 )
 
 __all__ = [

@@ -147,6 +147,14 @@ CAPABILITIES = Capabilities(
     stand_height=STAND_HEIGHT,
     legged=True,
     extras={"mass_kg": TOTAL_MASS, "max_step_height_m": 0.3},  # step height [BD-spec]
+    arm=False,
+    damage_actuators=("LF_",),  # one leg: the left front
+    color=(250, 200, 40),
+    role="fast explorer",
+    # Autonomy keeps a margin below the controller's limits: turning fast, or trotting at
+    # full speed on crater walls, was where the quadrupeds fell.
+    speed_margin=0.85,
+    yaw_margin=0.6,
 )
 
 # Gait [design] §4.3, §8.1: 0.5 s period, duty 0.5, 8 cm step worked to 1.5 m/s; at 1.6 m/s the
