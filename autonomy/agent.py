@@ -32,6 +32,21 @@ from autonomy.follower import FollowerConfig, PathFollower, wrap_angle
 from autonomy.frontiers import FrontierConfig, find_targets
 from autonomy.mapping import GridMap, GridSpec, MapConfig
 from autonomy.mapshare import MapShare
+from autonomy.messages import (
+    AgentReport,
+    ArmPose,
+    Command,
+    Event,
+    GroundSample,
+    ImageRequest,
+    ImageResult,
+    InstrumentRequest,
+    Observation,
+    PlanStep,
+    ReportRequest,
+    Request,
+    RockComposition,
+)
 from autonomy.network import Transport
 from autonomy.pathplan import GridPathCost, PlanConfig
 from autonomy.rocks import RockConfig, RockTracker
@@ -139,79 +154,6 @@ class AgentConfig:
     battery_per_m: float = 2e-4
     team: tuple[str, ...] = ()
     mc_sync_period_s: float = 15.0
-
-
-@dataclass
-class Observation:
-    """What the robot's own sensors and instruments tell its autonomy this tick.
-
-    Attributes:
-        now: Sim time.
-        x: Position x (odometry / localization), metres.
-        y: Position y, metres.
-        yaw: Heading, radians.
-        speed: Achieved planar speed, m/s.
-        battery: Charge fraction.
-        health: Health estimate in [0, 1].
-        scan_points: World-frame lidar points since the last tick (N, 3), or None.
-        sensor_origin: Lidar origin of that scan, (3,).
-        arm_reached: Whether the arm has reached its last commanded pose.
-        results: Instrument results: request id → payload (image bytes, or a value).
-    """
-
-    now: float
-    x: float
-    y: float
-    yaw: float
-    speed: float = 0.0
-    battery: float = 1.0
-    health: float = 1.0
-    scan_points: np.ndarray | None = None
-    sensor_origin: np.ndarray | None = None
-    arm_reached: bool = True
-    results: dict[int, object] = field(default_factory=dict)
-    #: Lidar returns from moving things (other robots) near the robot, (N, 2) world x, y.
-    movers: np.ndarray | None = None
-
-
-@dataclass(frozen=True)
-class Request:
-    """An instrument request: ``image`` of a target, ``xrf_rock`` / ``xrf_ground`` at a point."""
-
-    id: int
-    kind: str
-    target: tuple[float, float, float]
-
-
-@dataclass
-class Command:
-    """What the agent asks of its robot this tick.
-
-    Attributes:
-        vx: Forward velocity goal, m/s.
-        vy: Lateral velocity goal, m/s.
-        wz: Yaw-rate goal, rad/s.
-        arm: ``(pose name, point or None)`` for the arm, or None to leave it.
-        requests: Instrument requests.
-        charging: Whether it is docked and charging.
-    """
-
-    vx: float = 0.0
-    vy: float = 0.0
-    wz: float = 0.0
-    arm: tuple[str, tuple[float, float, float] | None] | None = None
-    requests: list[Request] = field(default_factory=list)
-    charging: bool = False
-
-
-@dataclass
-class Event:
-    """Something worth a line in the mission log."""
-
-    time: float
-    robot: str
-    kind: str
-    text: str
 
 
 class ThrottledGridPathCost(GridPathCost):
@@ -414,6 +356,12 @@ class RobotAgent:
         self._keep_out: np.ndarray | None = None
         #: Detours planned round other robots (for logs and tests).
         self.detours = 0
+        self._now = 0.0
+        self._created_seen = self._completed_seen = self._ground_seen = self._rocks_seen = 0
+        if coordinator is not None:
+            # The oracle assigns on each robot's own path costs (straight lines across
+            # craters sent robots where they could not go).
+            coordinator.join(self.id, self.profile, self.blacklist)
 
     # ------------------------------------------------------------------ helpers
 
@@ -529,6 +477,7 @@ class RobotAgent:
         """The planning half of a cycle: tasks from frontiers, the task node, behaviours."""
         if self._dead:
             return Command()
+        self._now = obs.now
         self.blacklist.now = obs.now
         self.blacklist.pose = (obs.x, obs.y, obs.yaw)
         self.path_cost.now = obs.now
@@ -606,24 +555,67 @@ class RobotAgent:
         """The robot is lost: its autonomy stops (its radio is cut by the network)."""
         self._dead = True
 
-    def reboot(self, transport: Transport, keyring: Keyring | None, authorized: set[str] | None,
-               wipe: bool) -> None:
-        """Restart the task node (an empty database when ``wipe``), keeping the own map.
-
-        Two counters survive a reboot, as they would in non-volatile memory on a real robot:
-        the message counter (else every peer rejects the rebooted robot's frames as replays)
-        and the task-id counter (else it would re-issue ids it already used).
-        """
-        old = self.node
-        if wipe:
-            self.node = TaskNode(self.id, self.profile, old.planner, transport,
-                                 old.cfg, keyring=keyring, authorized=authorized,
-                                 path=self.blacklist)
-            self.node.codec.counter = old.codec.counter + 1024
-            self.node.db._counter = old.db._counter
-            self.node.db.created_log = old.db.created_log
+    def reboot(self, wipe: bool) -> None:
+        """Restart the task node (an empty database when ``wipe``), keeping the own map."""
+        self.node.restart(wipe)
         self._exec = None
         self.follower.clear()
+
+    def stop_planning(self) -> None:
+        """From now on the robot only relays: its node syncs but plans nothing (end of run)."""
+        self.node.stop_planning()
+
+    def relay(self, now: float, x: float, y: float) -> None:
+        """One sync-only cycle of the task node at ``(x, y)`` (after :meth:`stop_planning`)."""
+        self.node.tick(now, RobotState(x, y))
+
+    # ------------------------------------------------------------------ report
+
+    def report(self, request: ReportRequest | None = None) -> AgentReport:
+        """What the evaluation may know of this robot's mind (the port's third message).
+
+        Creations, completions, executions, events and science results are those since the
+        previous report; the rest is the state now.
+        """
+        req = request or ReportRequest()
+        db = self.node.db
+        log = db.created_log
+        created = tuple(log[self._created_seen:])
+        self._created_seen = len(log)
+        completed = tuple(self.completed[self._completed_seen:])
+        self._completed_seen = len(self.completed)
+        ground = tuple(self.ground_samples[self._ground_seen:])
+        self._ground_seen = len(self.ground_samples)
+        rocks = tuple(self.analysed_rocks[self._rocks_seen:])
+        self._rocks_seen = len(self.analysed_rocks)
+        executions, self.executions = tuple(self.executions), []
+        events, self.events = tuple(self.events), []
+        observed = shape = None
+        if req.maps:
+            mask = self.own.observed
+            observed, shape = np.packbits(mask.ravel()), tuple(mask.shape)
+        path = self.follower.path
+        return AgentReport(
+            robot=self.id,
+            time=self._now,
+            alive=not self._dead,
+            created=created,
+            completed=completed,
+            executions=executions,
+            events=events,
+            ground_samples=ground,
+            analysed_rocks=rocks,
+            executing=self.executing_task_id,
+            plan=tuple(PlanStep(tid, u, o) for tid, u, o in self.last_log),
+            path=None if path is None else np.array(path, dtype=np.float64),
+            map_bytes_sent=self.map_bytes_sent,
+            rejected=dict(self.node.decode_errors),
+            explorer=self.config.explorer,
+            tasks=tuple(t.copy() for t in db.tasks) if req.tasks else None,
+            task_states=tuple(t.copy() for tid in req.task_ids if (t := db.get(tid)) is not None),
+            observed=observed,
+            observed_shape=shape,
+        )
 
     # ------------------------------------------------------------------ motion
 
@@ -861,9 +853,12 @@ class RobotAgent:
         return Command(wz=wz), False
 
     def request(self, kind: str, target: tuple[float, float, float]) -> Request:
-        """A new instrument request."""
+        """A new request: ``image`` of a target, or an instrument (``xrf_rock``,
+        ``xrf_ground``) at a point."""
         self._req += 1
-        return Request(self._req, kind, target)
+        if kind == "image":
+            return ImageRequest(self._req, target)
+        return InstrumentRequest(self._req, kind, target)
 
 
 #: The probe fan of :meth:`RobotAgent._avoid_obstacles`: bearings (rad, 0 = ahead) and
@@ -998,7 +993,7 @@ class _Execution:
                 self._next(now, agent)
                 continue
             if s.kind == "arm":
-                cmd = Command(arm=(s.pose, s.point))
+                cmd = Command(arm=ArmPose(s.pose, s.point))
                 if now - self.t_step < 0.6 or (not obs.arm_reached and now - self.t_step < 20.0):
                     return cmd
                 self._next(now, agent)
@@ -1047,19 +1042,19 @@ class _Execution:
     def _deliver(self, agent: RobotAgent, kind: str, now: float) -> None:
         t = self.task
         if kind == "image" and t.kind == "rock_candidate":
-            img = self.result if isinstance(self.result, bytes | bytearray) else b""
+            img = self.result.data if isinstance(self.result, ImageResult) else b""
             head = json.dumps({"task": t.id, "x": t.x, "y": t.y,
                                "size": t.params.get("size", 0.0), "by": agent.id}).encode()
             agent.node.send_app("mc", IMAGE_CHANNEL, len(head).to_bytes(2, "big") + head + bytes(img))
             agent._event(now, "image", f"{agent.id} sent a context image of {t.id} ({len(img)} B)")
         elif kind == "xrf" and t.kind == "rock_analysis":
-            comp = self.result if isinstance(self.result, dict) else {}
+            comp = dict(self.result.composition) if isinstance(self.result, RockComposition) else {}
             agent.analysed_rocks.append((t.id, comp))
             agent.node.send_app("mc", RESULT_CHANNEL, json.dumps(
                 {"task": t.id, "kind": "rock", "x": t.x, "y": t.y, "composition": comp}).encode())
             agent._event(now, "xrf", f"{agent.id} analysed rock {t.id}: {comp}")
         elif kind == "xrf" and t.kind == "ground_analysis":
-            value = float(self.result) if isinstance(self.result, int | float) else 0.0
+            value = float(self.result.tio2) if isinstance(self.result, GroundSample) else 0.0
             agent.ground_samples.append((t.x, t.y, value))
             new = agent.deposit.add_sample((t.x, t.y), value, inside=None)
             arena = agent.arena_mask

@@ -146,6 +146,8 @@ class TaskNode:
         self.robot_id = robot_id
         self.profile = profile
         self.planner = planner
+        self._keyring = keyring
+        self._authorized = authorized
         self.transport = transport
         self.cfg = config or NodeConfig()
         self.db = TaskDB(robot_id, authorized)
@@ -179,6 +181,26 @@ class TaskNode:
         self.takeovers = 0
 
     # ------------------------------------------------------------------ public API
+    def restart(self, wipe: bool) -> None:
+        """A reboot. With ``wipe`` the node starts over with an empty database.
+
+        Two counters survive, as they would in non-volatile memory on a real robot: the
+        message counter (else every peer rejects the rebooted robot's frames as replays)
+        and the task-id counter with the creation log (else it would re-issue used ids).
+        """
+        if not wipe:
+            return
+        counter, old_db = self.codec.counter, self.db
+        TaskNode.__init__(self, self.robot_id, self.profile, self.planner, self.transport,
+                          self.cfg, keyring=self._keyring, authorized=self._authorized,
+                          path=self.path)
+        self.codec.counter = counter + 1024
+        self.db.carry_over(old_db)
+
+    def stop_planning(self) -> None:
+        """Plan nothing from now on; the node only syncs and relays (the end of a run)."""
+        self.planner = None
+
     def current_task(self) -> Task | None:
         """The task being pursued, or None."""
         return self.db.get(self._current) if self._current else None

@@ -88,6 +88,12 @@ class TaskDB:
         self.rejected = 0
         self._dirty: set[str] = set()
 
+    def carry_over(self, old: TaskDB) -> None:
+        """Continue the id counter and the creation log of ``old`` (a reboot that wiped
+        the tasks): a rebooted robot must not re-issue ids it already used."""
+        self._counter = old._counter
+        self.created_log = old.created_log
+
     # ------------------------------------------------------------------ reading
     @property
     def tasks(self) -> ValuesView[Task]:

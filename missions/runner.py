@@ -48,6 +48,7 @@ from autonomy.baselines import OracleCoordinator
 from autonomy.codec import Keyring
 from autonomy.health import HealthEstimator
 from autonomy.mapshare import coverage_fraction
+from autonomy.messages import GroundSample, ImageRequest, ImageResult, RockComposition
 from autonomy.network import MC, LinkParams, SimNetwork
 from autonomy.planner import EstState
 from autonomy.seeding import stream
@@ -358,9 +359,6 @@ class Mission:
                 HealthEstimator(), Lidar(world, pattern), acts,
                 near=Lidar(world, NEAR_FIELD, step=0.1),
             ))
-        if self.coordinator is not None:
-            self.coordinator.profiles.update(profiles)
-            self.coordinator.paths.update({r.name: r.agent.blacklist for r in self.rt})
         self._lidar_patterns = {r.name: r.lidar.pattern for r in self.rt}
 
     def _build_mission_control(self) -> None:
@@ -442,7 +440,7 @@ class Mission:
     def _reboot(self, name: str, wipe: bool) -> None:
         r = self._runtime(name)
         self.checker.forget(name, wiped=wipe)
-        r.agent.reboot(r.agent.node.transport, self.keyring, set(self.keys_ids), wipe)
+        r.agent.reboot(wipe)
 
     def _log_fault(self, text: str) -> None:
         self.events.append((self.runner.time, "fault", text))
@@ -543,7 +541,7 @@ class Mission:
         arm_ok = True
         arm = getattr(h.controller, "arm", None)
         if arm is not None and r.arm_cmd is not None:
-            arm_ok = arm.stowed if r.arm_cmd[0] == "stowed" else arm.reached
+            arm_ok = arm.stowed if r.arm_cmd.pose == "stowed" else arm.reached
         results = {}
         if not scans:
             results, r.results = r.results, {}
@@ -595,19 +593,19 @@ class Mission:
         r.charging = cmd.charging
         arm = getattr(h.controller, "arm", None)
         if arm is not None and cmd.arm is not None and cmd.arm != r.arm_cmd:
-            pose, point = cmd.arm
+            pose, point = cmd.arm.pose, cmd.arm.point
             gp = None
             if point is not None:
                 gp = self._surface_point(point[0], point[1])
             arm.move_named(pose, gp)
             r.arm_cmd = cmd.arm
         for req in cmd.requests:
-            if req.kind == "image":
-                r.results[req.id] = self._capture(h, req.target)
-            elif req.kind == "xrf_rock":
-                r.results[req.id] = self.instruments.xrf_rock(req.target[:2])
-            elif req.kind == "xrf_ground":
-                r.results[req.id] = self.instruments.xrf_ground(req.target[:2])
+            if isinstance(req, ImageRequest):
+                r.results[req.id] = ImageResult(req.id, self._capture(h, req.target))
+            elif req.instrument == "xrf_rock":
+                r.results[req.id] = RockComposition(req.id, self.instruments.xrf_rock(req.target[:2]))
+            elif req.instrument == "xrf_ground":
+                r.results[req.id] = GroundSample(req.id, float(self.instruments.xrf_ground(req.target[:2])))
 
     def _surface_point(self, x: float, y: float) -> tuple[float, float, float]:
         """The surface under (x, y): a rock's top if one is there, else the ground."""
@@ -873,15 +871,15 @@ class Mission:
         self.net.link_filter = None
         self.checker.record_heal(t_end)
         for r in self.rt:
-            r.agent.node.planner = None
+            r.agent.stop_planning()
         self._metrics_bookkeeping()
         t = t_end
         while t < t_end + max_s:
             t += step
             for r in self.rt:
                 if r.alive:
-                    r.agent.node.tick(t, RobotState(r.last_xy[0], r.last_xy[1]) if r.last_xy is not None
-                                      else RobotState(0.0, 0.0))
+                    x, y = r.last_xy if r.last_xy is not None else (0.0, 0.0)
+                    r.agent.relay(t, float(x), float(y))
             self.mc.tick(t, RobotState(self.base[0], self.base[1]))
             self.net.advance(t)
             self.checker.record_snapshot(t, self._replicas())
