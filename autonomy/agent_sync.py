@@ -42,7 +42,7 @@ from autonomy.utility import (
     EuclideanPathCost,
     PathCostProvider,
     RobotProfile,
-    battery_pull,
+    utility,
 )
 
 log = logging.getLogger("autonomy.sync")
@@ -351,10 +351,8 @@ class TaskNode:
         if t.kind not in p.type_utility:
             return -math.inf
         d = float(self.path.distances((s.x, s.y), np.array([[t.x, t.y]]))[0])
-        w = p.weights
         bd = math.hypot(t.x - p.base[0], t.y - p.base[1])
-        return (w.type * p.type_utility[t.kind] - w.path * d
-                - w.battery * battery_pull(s.battery) * bd + w.health * s.health)
+        return utility(p.weights, p.type_utility[t.kind], d, s.battery, bd, s.health).total
 
     def _resolve_lost(self, now: float) -> None:
         self.lost_total += len(self._lost)

@@ -29,7 +29,7 @@ from autonomy.planner import (
     candidates,
     select_plan,
 )
-from autonomy.utility import EuclideanPathCost, PathCostProvider, RobotProfile, battery_pull
+from autonomy.utility import EuclideanPathCost, PathCostProvider, RobotProfile, utility
 
 
 class _DepthOnePlanner:
@@ -128,14 +128,12 @@ class OracleCoordinator:
         u = np.full((len(robots), len(free)), big)
         for ri, r in enumerate(robots):
             p, s = self.profiles[r], states[r]
-            w = p.weights
             dist = self.paths.get(r, self.path).distances((s.x, s.y), pos)
             bd = np.hypot(pos[:, 0] - p.base[0], pos[:, 1] - p.base[1])
-            for ti, t in enumerate(free):
-                if t[1] in p.type_utility:
-                    u[ri, ti] = (w.type * p.type_utility[t[1]] - w.path * dist[ti]
-                                 - w.battery * battery_pull(s.battery) * bd[ti]
-                                 + w.health * s.health)
+            cap = np.array([t[1] in p.type_utility for t in free])
+            c = np.array([p.type_utility.get(t[1], 0.0) for t in free], dtype=float)
+            row = utility(p.weights, c, dist, s.battery, bd, s.health).total
+            u[ri] = np.where(cap, row, big)
         rows, cols = linear_sum_assignment(u, maximize=True)
         for ri, ti in zip(rows, cols, strict=True):
             if u[ri, ti] > big:

@@ -39,7 +39,7 @@ import numpy as np
 
 from autonomy.taskdb import TaskDB
 from autonomy.tasks import Stage, kind_index
-from autonomy.utility import EuclideanPathCost, PathCostProvider, RobotProfile, battery_pull
+from autonomy.utility import EuclideanPathCost, PathCostProvider, RobotProfile, utility
 
 NEG = -np.inf
 _RECHARGE = kind_index("recharge")
@@ -176,9 +176,7 @@ def _utility(prof: RobotProfile, c: _Cands, idx: np.ndarray, plen: np.ndarray,
              s: EstState, per_m: float) -> np.ndarray:
     """Utility of candidates ``idx`` at state s given path lengths ``plen`` (−inf if
     infeasible or under a contest bar)."""
-    w = prof.weights
-    u = (w.type * c.type_u[idx] - w.path * plen
-         - w.battery * battery_pull(s.battery) * c.base_dist[idx] + w.health * s.health)
+    u = utility(prof.weights, c.type_u[idx], plen, s.battery, c.base_dist[idx], s.health).total
     if per_m > 0 or prof.battery_per_s_task > 0:
         left = (s.battery - plen * per_m - c.dur[idx] * prof.battery_per_s_task
                 - c.base_dist[idx] * per_m)

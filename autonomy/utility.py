@@ -12,13 +12,18 @@
   ≈0 at full charge (b = 1), ``|p_base − p_task|`` when empty, so a draining robot prefers
   tasks near the base and, as its plan moves on, the return trip.
 * health: ``u_health = h``.
+
+:func:`utility` is the one place the weighted sum is written: the planner (every candidate
+of a cycle), the task node (the utility of a claim, a lease refresh, a takeover) and the
+oracle's cost matrix all call it, and it returns each weighted term too (the breakdown of
+the paper's Fig. 3).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -87,16 +92,6 @@ class RobotProfile:
         return cap, c
 
 
-def u_type(kind_idx: np.ndarray, constants: np.ndarray) -> np.ndarray:
-    """Type feature c(kind) for each task."""
-    return constants[kind_idx]
-
-
-def u_path(path_len: np.ndarray) -> np.ndarray:
-    """Path feature: minus the path length."""
-    return -path_len
-
-
 def battery_pull(battery: float) -> float:
     """cos(b·π/2)^5 for b clipped to [0, 1]: 0 when full, 1 when empty."""
     b = min(max(battery, 0.0), 1.0)
@@ -104,20 +99,55 @@ def battery_pull(battery: float) -> float:
 
 
 def u_battery(battery: float, base_dist: np.ndarray) -> np.ndarray:
-    """Battery feature −cos(b·π/2)^5·|p_base − p_task| (``base_dist`` = |p_base − p_task|)."""
+    """Unweighted battery feature −cos(b·π/2)^5·|p_base − p_task| (``base_dist`` =
+    |p_base − p_task|); :func:`utility` weighs it."""
     return -battery_pull(battery) * base_dist
 
 
-def u_health(health: float, n: int) -> np.ndarray:
-    """Health feature h for ``n`` tasks."""
-    return np.full(n, float(health))
+class UtilityTerms(NamedTuple):
+    """The weighted terms of the utility and their sum, per candidate.
+
+    ``total = type + path + battery + health``, summed in that order. Each term is an array
+    over the candidates (or a float for a scalar query), except ``health``, which is the
+    same for every candidate and stays a scalar (it broadcasts).
+    """
+
+    type: np.ndarray | float
+    path: np.ndarray | float
+    battery: np.ndarray | float
+    health: float
+    total: np.ndarray | float
 
 
-def utility(w: Weights, type_u: np.ndarray, path_len: np.ndarray, battery: float,
-            base_dist: np.ndarray, health: float) -> np.ndarray:
-    """Weighted sum of the four features, vectorized over tasks."""
-    return (w.type * type_u + w.path * u_path(path_len)
-            + w.battery * u_battery(battery, base_dist) + w.health * health)
+def utility(w: Weights, type_u: np.ndarray | float, path_len: np.ndarray | float,
+            battery: float, base_dist: np.ndarray | float, health: float) -> UtilityTerms:
+    """The paper's utility ``Σ_j w_j·u_j`` of candidate tasks for one robot state.
+
+    Vectorized over candidates (arrays broadcast; plain floats give plain floats). The
+    capability mask, feasibility (battery reserve) and contest bars are the caller's.
+
+    The terms are ``w_type·c``, ``−w_path·L``, ``−(w_battery·cos(b·π/2)^5)·D`` and
+    ``w_health·h``, and ``total`` is ``((type + path) + battery) + health``. Negation is
+    exact in IEEE arithmetic, so this is bit for bit the expression
+    ``w_type·c − w_path·L − w_battery·pull·D + w_health·h`` evaluated left to right, as
+    the planner, task node and oracle used to write it each on its own.
+
+    Args:
+        w: The robot's weights.
+        type_u: ``c(kind)`` of each candidate.
+        path_len: Path length L to each candidate (m); ``inf`` gives ``−inf``.
+        battery: Charge fraction b of the state (clipped to [0, 1] for the pull).
+        base_dist: |p_base − p_task| D of each candidate (m).
+        health: Health h of the state.
+
+    Returns:
+        The weighted terms and their sum.
+    """
+    t = w.type * type_u
+    p = -w.path * path_len
+    b = -(w.battery * battery_pull(battery)) * base_dist
+    h = w.health * health
+    return UtilityTerms(t, p, b, h, t + p + b + h)
 
 
 class ConsumptionEstimator:
