@@ -173,3 +173,106 @@ def test_explore_rejects_an_unknown_robot(tmp_path, capsys) -> None:
     err = capsys.readouterr().err.strip()
     assert rc == USAGE_ERROR and "--robots" in err and "wall-e" in err and len(err.splitlines()) == 1
     assert not (tmp_path / "x").exists()
+
+
+# ---------------------------------------------------------------------------- numbers and seeds
+
+
+def _parse_error(capsys, *argv: str) -> str:
+    """``argv`` must stop at argument parsing: exit code 2, one line, no traceback."""
+    from missions.cli import build_parser
+
+    with pytest.raises(SystemExit) as exc:
+        build_parser().parse_args(list(argv))
+    assert exc.value.code == USAGE_ERROR
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    return err
+
+
+@pytest.mark.parametrize("command", ["run", "compare", "chaos"])
+@pytest.mark.parametrize("value", ["inf", "-inf", "nan", "1e309", "0", "-5"])
+def test_mission_duration_must_be_positive_and_finite(capsys, command: str, value: str) -> None:
+    # `fieldsim run esric --duration inf` used to be accepted and never end.
+    err = _parse_error(capsys, command, "esric", f"--duration={value}")
+    assert "--duration" in err and "expected a positive finite number" in err
+
+
+def test_explore_duration_must_be_finite(capsys) -> None:
+    err = _parse_error(capsys, "explore", "--duration=inf")
+    assert "--duration" in err and "positive finite" in err
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ("run", "esric", "--seed=-1"),  # used to run as seed 4294967295
+        ("run", "esric", "--seed=4294967296"),
+        ("explore", "--seed=-1"),
+        ("drive", "--seed=-1"),
+        ("fuzz", "--seed=4294967296"),
+        ("compare", "esric", "--seeds=-1"),
+        ("compare", "esric", "--seeds=1,4294967296"),
+        ("chaos", "esric", "--seeds=4294967290-4294967300"),
+    ],
+)
+def test_out_of_range_seeds_are_rejected(capsys, argv: tuple[str, ...]) -> None:
+    err = _parse_error(capsys, *argv)
+    assert "--seed" in err and "0..4294967295" in err
+
+
+def test_seed_bounds_parse() -> None:
+    from missions.cli import build_parser
+
+    p = build_parser()
+    assert p.parse_args(["run", "esric", "--seed=4294967295"]).seed == 2**32 - 1
+    assert p.parse_args(["run", "esric", "--seed=0"]).seed == 0
+    assert p.parse_args(["compare", "esric", "--seeds=0-2,4294967295"]).seeds == [0, 1, 2, 2**32 - 1]
+
+
+def test_run_rejects_an_infinite_scenario_value(tmp_path, capsys) -> None:
+    # `--set` values go through the schema: a weight of 1e309 is inf, with its field path.
+    # (--duration keeps the run short where the value is wrongly accepted.)
+    rc = main(["run", "esric", "--set", "team[1].weights.path=1.0e+309", "--duration=0.01",
+               "--out", str(tmp_path / "r"), "--no-record", "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert rc == USAGE_ERROR and len(err.splitlines()) == 1
+    assert "team[1].weights.path: expected a finite number" in err
+    assert not (tmp_path / "r").exists()
+
+
+def test_run_rejects_a_misspelled_task_kind(tmp_path, capsys) -> None:
+    rc = main(["run", "esric", "--set", "team[0].type_values.explortion=30", "--duration=0.01",
+               "--out", str(tmp_path / "r"), "--no-record", "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert rc == USAGE_ERROR and len(err.splitlines()) == 1
+    assert "team[0].type_values: unknown task kind 'explortion'; expected one of: exploration" in err
+
+
+# ---------------------------------------------------------------------------- registries
+
+
+def test_planner_choices_come_from_the_registry(capsys) -> None:
+    from autonomy.baselines import planner_names, register_planner, unregister_planner
+    from missions.cli import build_parser
+
+    err = _parse_error(capsys, "run", "esric", "--planner=papr")
+    for name in planner_names():
+        assert name in err
+    register_planner("lazy", lambda *, path=None, depth=3, coordinator=None: None)
+    try:
+        assert build_parser().parse_args(["run", "esric", "--planner=lazy"]).planner == "lazy"
+        assert build_parser().parse_args(["compare", "esric", "--planners=paper,lazy"]).planners == [
+            "paper", "lazy"]
+    finally:
+        unregister_planner("lazy")
+
+
+def test_drive_help_lists_the_registries(capsys) -> None:
+    from robots.registry import names
+    from worlds.generators import world_names
+
+    with pytest.raises(SystemExit):
+        main(["drive", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert ", ".join(names()) in out and ", ".join(world_names()) in out
