@@ -11,11 +11,11 @@ import math
 import numpy as np
 import pytest
 
-from robots.registry import load
+from robots.registry import load, names
 from sim.drive import Segment, drive, goal_at, parse_schedule, tracking_stats
 from worlds.generators import make_world
 
-ROBOTS = ("spot", "anymal", "husky")
+ROBOTS = tuple(names())
 SPEED = 0.5  # m/s
 SECONDS = 4.0
 RAMP = 1.0  # m/s², the controllers' linear rate limit

@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from robots.registry import names
 from sim.benchmarks import esric_team_placements
 from sim.runner import Runner
 from sim.scene import Placement, build_scene
@@ -121,7 +122,7 @@ def test_runner_jobs_run_on_sim_time(lunar) -> None:
     assert runner.substeps == 5 and runner.control_dt == pytest.approx(0.01)
 
 
-@pytest.mark.parametrize("kind", ["spot", "anymal", "husky"])
+@pytest.mark.parametrize("kind", names())
 def test_no_foot_starts_in_a_slope(kind: str) -> None:
     world = make_world("slope_10deg", 0)
     scene = build_scene(world, [Placement(kind, kind, 2.0, 0.0, 0.0)])
