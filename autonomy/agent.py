@@ -1,25 +1,30 @@
-"""One robot's whole autonomy stack: map → tasks → plan → behaviour → velocity goal.
+"""One robot's autonomy: map → tasks → plan → behaviour → velocity goal.
 
 :class:`RobotAgent` sees only what a real robot would: its own pose estimate, battery and
 health, its lidar points, the results of its own instruments, and the messages its radio
-delivers. Each :meth:`RobotAgent.tick` it
+delivers. It coordinates parts that each do one job:
 
-1. inserts the latest scan into its own map, folds it into its merged view, and detects
-   rock candidates on its own map (new candidates become ``rock_candidate`` tasks);
-2. applies received map tiles, and sends its own changed tiles (bulk class, so task
-   traffic goes first on a busy link);
-3. every few seconds turns frontiers of the merged map into ``exploration`` tasks (unless
-   one is already near) and cancels exploration tasks whose area has been seen;
-4. runs its task node (sync, conflicts, leases, the paper's planner);
-5. executes the chosen task as a short list of steps — go to, face, arm pose, wait, use an
-   instrument, charge — and returns a :class:`Command` for the robot.
+* the maps: its own elevation map, and the merged view with the team's tiles
+  (:mod:`autonomy.mapping`, :mod:`autonomy.mapshare`);
+* task sources (:mod:`autonomy.task_sources`, ``AgentConfig.task_sources``): frontiers
+  become ``exploration`` tasks, rock candidates ``rock_candidate`` tasks, a positive ground
+  sample dense ``ground_analysis`` tasks;
+* the task node (:mod:`autonomy.agent_sync`): sync, conflicts, leases, the paper's planner;
+* behaviours (:mod:`autonomy.behaviours`, ``AgentConfig.behaviours``): the chosen task is
+  executed as a short list of steps — go to, face, arm pose, wait, use an instrument,
+  charge;
+* the navigator (:mod:`autonomy.navigator`): paths, path following and the local safety
+  round them (stuck detector, probe fan, other robots, lateral-acceleration cap).
+
+Each :meth:`RobotAgent.tick` is :meth:`~RobotAgent.perceive` (scan into the maps, map
+traffic, the sources' scan hook) then :meth:`~RobotAgent.decide` (the sources' decide hook,
+the task node, the behaviour), which returns a :class:`Command` for the robot.
 
 No MuJoCo, no Rerun, no wall clock: the same agent can drive a real robot.
 """
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 
@@ -27,68 +32,49 @@ import numpy as np
 
 from autonomy.agent_sync import NodeConfig, RobotState, TaskNode
 from autonomy.baselines import make_planner
+from autonomy.behaviours import (
+    DEFAULT_BEHAVIOURS,
+    FALLBACK_BEHAVIOUR,
+    IMAGE_CHANNEL,
+    RESULT_CHANNEL,
+    Execution,
+    behaviour_class,
+    make_behaviour,
+)
 from autonomy.codec import Keyring, Priority
-from autonomy.follower import FollowerConfig, PathFollower, wrap_angle
-from autonomy.frontiers import FrontierConfig, find_targets
+from autonomy.follower import PathFollower, wrap_angle
+from autonomy.frontiers import FrontierConfig
 from autonomy.mapping import GridMap, GridSpec, MapConfig
 from autonomy.mapshare import MapShare
 from autonomy.messages import (
     AgentReport,
-    ArmPose,
     Command,
     Event,
-    GroundSample,
     ImageRequest,
-    ImageResult,
     InstrumentRequest,
     Observation,
     PlanStep,
     ReportRequest,
     Request,
-    RockComposition,
 )
+from autonomy.navigator import Navigator, NavStatus, ThrottledGridPathCost
 from autonomy.network import Transport
-from autonomy.pathplan import GridPathCost, PlanConfig
-from autonomy.rocks import RockConfig, RockTracker
+from autonomy.pathplan import PlanConfig
 from autonomy.science import DepositMapper
+from autonomy.task_sources import DEFAULT_TASK_SOURCES, make_task_source
 from autonomy.tasks import Stage, Task
 from autonomy.utility import RobotProfile, Weights
 
+__all__ = [
+    "IMAGE_CHANNEL", "MAP_CHANNEL", "NODE_TICK_S", "RESULT_CHANNEL", "AgentConfig", "Command",
+    "NavStatus", "Observation", "PlannerPathCost", "RobotAgent", "StepTimes",
+    "ThrottledGridPathCost",
+]
+
 MAP_CHANNEL = "map"
-#: Most lateral acceleration (speed × yaw rate) the follower may ask for, m/s². Spot fell
-#: turning at 1.5 m/s and ~1 rad/s (1.5 m/s²); with the 2 m look-ahead below, 0.6 let Spot
-#: fall turning at 0.68 m/s and 0.6 rad/s (chaos seeds 1, 6, 8: 3 falls in their first
-#: 150 s, none at 0.5; 0.4 had one), and 0.4 slowed explorers on every correction.
-LATERAL_ACCEL_MAX = 0.5
-#: Other robots closer than this ahead are avoided, metres.
-AVOID_RANGE = 2.0
-#: Trying to move this long without 0.6 m of headway means stuck (s); the issue's floor
-#: is "no progress for 30 s replans or gives the task up".
-STUCK_AFTER_S = 25.0
-#: A stuck robot walks backwards this long at this speed, out of the trap (s, m/s).
-ESCAPE_S = 4.0
-ESCAPE_SPEED = 0.3
-#: The trap's spot stays out of the robot's paths: radius (m) and for how long (s).
-TRAP_RADIUS_M = 1.0
-TRAP_HOLD_S = 300.0
 #: Period of the task node's tick (s). Sync and planning need no more than 2 Hz (the
 #: planner itself replans every ``plan_period_s``); path following keeps the caller's rate.
 NODE_TICK_S = 0.5
-#: Ground cost reported with an obstacle within half a metre of the body: the follower
-#: then trots at 1 / this of its top speed past it.
-OBSTACLE_NEAR_COST = 2.0
-#: Within this of its goal a robot no longer steers away from obstacles: goals next to
-#: rocks (the Husky's arm stand-off, about 1 m from a rock's centre) must be reachable, and
-#: the follower is slow there anyway.
-OBSTACLE_FAN_OFF_WITHIN_M = 1.5
-#: A robot held back by another this long plans a detour round it (s).
-MOVER_DETOUR_AFTER_S = 3.0
-#: Radius kept clear round the other robot on a detour (m): body half-length + margin.
-MOVER_KEEP_OUT_M = 1.1
-#: How long a detour path is followed before ordinary avoidance resumes (s).
-MOVER_DETOUR_S = 12.0
-IMAGE_CHANNEL = "image"
-RESULT_CHANNEL = "result"
 
 
 @dataclass(frozen=True)
@@ -129,6 +115,13 @@ class AgentConfig:
         times: Step durations.
         science: (grid origin (x, y), dense spacing, threshold) for ground analysis.
         battery_per_m: Initial guess of battery fraction per metre.
+        team: Ids of the team's robots (map tiles go to them).
+        mc_sync_period_s: Period of the task database sync with mission control.
+        behaviours: Task kind → behaviour name (:mod:`autonomy.behaviours`); a kind without
+            an entry gets ``visit`` (go there, wait the task's duration).
+        task_sources: Names of the task sources the robot runs (:mod:`autonomy.task_sources`);
+            ``explorer`` and ``detect_rocks`` still switch frontier tasks (not the closing of
+            seen ones) and rock candidates off.
     """
 
     robot_id: str
@@ -154,39 +147,8 @@ class AgentConfig:
     battery_per_m: float = 2e-4
     team: tuple[str, ...] = ()
     mc_sync_period_s: float = 15.0
-
-
-class ThrottledGridPathCost(GridPathCost):
-    """A :class:`GridPathCost` whose cost map is rebuilt at most every ``refresh_s``.
-
-    The merged map changes with every scan (2 Hz); rebuilding the cost grid and its distance
-    fields that often cost more than all the rest of planning, while a few seconds of lag
-    change no decision.
-    """
-
-    def __init__(self, gmap: GridMap, config: PlanConfig | None = None, refresh_s: float = 4.0) -> None:
-        super().__init__(gmap, config)
-        self.refresh_s = refresh_s
-        self.now = 0.0
-        self._last_refresh = -math.inf
-        self.epoch = 0
-
-    def refresh(self) -> None:
-        """Rebuild the cost map now if it is older than ``refresh_s`` (or invalidated)."""
-        self._refresh()
-
-    def invalidate(self) -> None:
-        """Rebuild the cost map at the next query (the map shows an obstacle on the path)."""
-        self._last_refresh = -math.inf
-
-    def _refresh(self) -> None:
-        if self._fine is not None and self.now - self._last_refresh < self.refresh_s:
-            return
-        before = self._cost_version
-        super()._refresh()
-        if self._cost_version != before:
-            self._last_refresh = self.now
-            self.epoch += 1
+    behaviours: dict[str, str] = field(default_factory=lambda: dict(DEFAULT_BEHAVIOURS))
+    task_sources: tuple[str, ...] = DEFAULT_TASK_SOURCES
 
 
 class PlannerPathCost:
@@ -250,7 +212,8 @@ class PlannerPathCost:
 
 
 class RobotAgent:
-    """A robot's autonomy: mapping, task generation, planning, execution.
+    """A robot's autonomy: the coordinator of its maps, task sources, task node, behaviours
+    and navigator.
 
     Args:
         config: The robot's configuration.
@@ -258,6 +221,9 @@ class RobotAgent:
         keyring: HMAC keys of the team (None: unsigned frames).
         authorized: Ids allowed to create tasks.
         coordinator: The oracle's coordinator (``planner == "oracle"`` only).
+
+    Raises:
+        ValueError: A behaviour or task source in ``config`` that is not registered.
     """
 
     def __init__(
@@ -270,6 +236,9 @@ class RobotAgent:
     ) -> None:
         self.config = cfg = config
         self.id = cfg.robot_id
+        # Fail at start, not at the first task of an unknown behaviour.
+        for name in sorted({*cfg.behaviours.values(), FALLBACK_BEHAVIOUR}):
+            behaviour_class(name)
         spec = GridSpec.from_bounds(cfg.map_bounds, cfg.cell)
         mcfg = MapConfig(resolution=cfg.cell, mapping_range=cfg.mapping_range, max_slope_deg=22.0)
         self.own = GridMap(spec, mcfg)
@@ -309,24 +278,13 @@ class RobotAgent:
             authorized=authorized,
             path=self.blacklist,
         )
-        self.rocks = RockTracker(RockConfig())
-        self.follower_precise = PathFollower(
-            FollowerConfig(top_speed=cfg.top_speed, top_yaw_rate=cfg.top_yaw_rate)
-        )
-        # Exploration viewpoints need no precise stop: keep the speed up to the goal so the
-        # robot flows from one frontier to the next instead of braking at each. A 2 m
-        # look-ahead asks for a quarter of the curvature a 1 m one does for the same
-        # heading error (pure pursuit: κ = 2 sin α / L), so the lateral-acceleration cap
-        # no longer halves the speed on every small correction of the trot's drift.
-        self.follower_fast = PathFollower(
-            FollowerConfig(top_speed=cfg.top_speed, top_yaw_rate=cfg.top_yaw_rate,
-                           slow_radius=0.2, goal_tolerance=1.0, turn_in_place=np.deg2rad(75),
-                           lookahead=2.0)
-        )
-        self.follower = self.follower_precise
+        self.navigator = Navigator(self.id, self.own, self.share, self.path_cost,
+                                   cfg.top_speed, cfg.top_yaw_rate, on_event=self._event)
         origin, spacing, threshold = cfg.science
         self.deposit = DepositMapper(origin, spacing, threshold)
         self.frontier_cfg = FrontierConfig(view_radius=max(cfg.mapping_range - 1.5, 2.0))
+        self.sources = [make_task_source(name) for name in cfg.task_sources]
+        self._sources_ctx = _SourceContext(self)
         self.events: list[Event] = []
         self.executions: list[tuple[str, float, float]] = []  # (task id, t0, t1)
         self.completed: list[tuple[float, str, str]] = []  # (t, task id, kind)
@@ -334,34 +292,39 @@ class RobotAgent:
         self.analysed_rocks: list[tuple[str, dict]] = []
         self.last_log: list[tuple[str, float, float]] = []
         self.map_bytes_sent = 0
-        self._exec: _Execution | None = None
-        self._next_frontier = 0.0
+        self._exec: Execution | None = None
         self._next_merge = 0.0
         self._next_map_send = 0.0
         self._req = 0
-        self._path_goal: tuple[float, float] | None = None
-        self._path_t = -math.inf
         self._dead = False
-        self._movers: np.ndarray | None = None
-        self._held_since: float | None = None
         self._next_node_tick = -math.inf
-        self._progress_ref: tuple[float, float, float] | None = None
-        self._last_nav = -math.inf
-        self._escape_until = -math.inf
-        self._traps: list[tuple[float, float, float, float]] = []  # x, y, radius, until
-        #: Times the robot found itself stuck and backed out (for logs and tests).
-        self.stuck_events = 0
         self._discs: dict[tuple[int, float], np.ndarray] = {}
-        self._detour_until = -math.inf
-        self._keep_out: np.ndarray | None = None
-        #: Detours planned round other robots (for logs and tests).
-        self.detours = 0
         self._now = 0.0
         self._created_seen = self._completed_seen = self._ground_seen = self._rocks_seen = 0
         if coordinator is not None:
             # The oracle assigns on each robot's own path costs (straight lines across
             # craters sent robots where they could not go).
             coordinator.join(self.id, self.profile, self.blacklist)
+
+    @property
+    def follower(self) -> PathFollower:
+        """The navigator's path follower in use (its ``path`` is the one being driven)."""
+        return self.navigator.follower
+
+    @property
+    def stuck_events(self) -> int:
+        """Times the robot found itself stuck and backed out (for logs and tests)."""
+        return self.navigator.stuck_events
+
+    @property
+    def detours(self) -> int:
+        """Detours planned round other robots (for logs and tests)."""
+        return self.navigator.detours
+
+    @property
+    def execution(self) -> Execution | None:
+        """The task being executed (its behaviour and steps), or None."""
+        return self._exec
 
     # ------------------------------------------------------------------ helpers
 
@@ -405,7 +368,19 @@ class RobotAgent:
         d = disc[y0 - (iy - r): y1 - (iy - r), x0 - (ix - r): x1 - (ix - r)]
         return int((window & d).sum())
 
-    # ------------------------------------------------------------------ perception → tasks
+    def _area_seen(self, xy: tuple[float, float]) -> bool:
+        """Whether a viewpoint at ``xy`` would show (nearly) nothing new on the merged map."""
+        fc = self.frontier_cfg
+        return self._unknown_near(xy, fc.view_radius) <= fc.min_gain * fc.done_fraction
+
+    def _record_ground_sample(self, xy: tuple[float, float], value: float, now: float) -> bool:
+        self.ground_samples.append((xy[0], xy[1], value))
+        proposals = self.deposit.add_sample(xy, value, inside=None)
+        for src in self.sources:
+            src.on_ground_sample(self._sources_ctx, xy, value, proposals, now)
+        return value >= self.deposit.threshold
+
+    # ------------------------------------------------------------------ perception
 
     def _perceive(self, obs: Observation) -> None:
         if obs.scan_points is not None and len(obs.scan_points) and obs.sensor_origin is not None:
@@ -415,14 +390,8 @@ class RobotAgent:
                 # is plenty for planning, and costs a quarter of doing it per scan.
                 self._next_merge = obs.now + 2.0
                 self.share.refresh_local()
-            if window is not None and self.config.detect_rocks:
-                for cand in self.rocks.update(self.own, window, obs.now):
-                    if not self._live_near("rock_candidate", cand.xy, 1.0, include_done=True):
-                        self._create(
-                            "rock_candidate", (float(cand.xy[0]), float(cand.xy[1])),
-                            {"size": round(float(cand.size), 3), "height": round(float(cand.height), 3)},
-                            obs.now, duration=self.config.times.image_s,
-                        )
+            for src in self.sources:
+                src.on_scan(self._sources_ctx, window, obs.now)
         for src, channel, payload in self.node.app_inbox:
             if channel == MAP_CHANNEL:
                 try:
@@ -440,25 +409,6 @@ class RobotAgent:
                     if peer != self.id:
                         self.map_bytes_sent += self.node.send_app(peer, MAP_CHANNEL, blob, Priority.BULK)
 
-    def _explore_tasks(self, now: float) -> None:
-        if now < self._next_frontier:
-            return
-        self._next_frontier = now + 4.0
-        db = self.node.db
-        # Close exploration tasks whose area has been seen: walking there would be wasted.
-        min_left = self.frontier_cfg.min_gain * self.frontier_cfg.done_fraction
-        for t in list(db.tasks):
-            if t.kind == "exploration" and t.stage == Stage.LIVE:
-                if self._unknown_near((t.x, t.y), self.frontier_cfg.view_radius) <= min_left:
-                    self.node.cancel_task(t.id)
-        if not self.config.explorer:
-            return
-        targets = find_targets(self.share.merged, self.arena_mask, self.frontier_cfg)
-        for tg in targets[:40]:
-            if not self._live_near("exploration", tg.xy, 3.0, include_done=False):
-                self._create("exploration", (float(tg.xy[0]), float(tg.xy[1])),
-                             {"gain": tg.gain}, now, duration=0.5)
-
     # ------------------------------------------------------------------ tick
 
     def tick(self, obs: Observation) -> Command:
@@ -470,7 +420,7 @@ class RobotAgent:
         """The mapping half of a cycle: scan into the maps, map traffic, rock candidates."""
         if not self._dead:
             if obs.movers is not None:
-                self._movers = obs.movers
+                self.navigator.see_movers(obs.movers)
             self._perceive(obs)
 
     def decide(self, obs: Observation) -> Command:
@@ -481,7 +431,8 @@ class RobotAgent:
         self.blacklist.now = obs.now
         self.blacklist.pose = (obs.x, obs.y, obs.yaw)
         self.path_cost.now = obs.now
-        self._explore_tasks(obs.now)
+        for src in self.sources:
+            src.on_decide(self._sources_ctx, obs.now)
         task = self.node.current_task()
         # The task node (sync, conflicts, the planner) runs at NODE_TICK_S; the behaviour
         # below at the caller's rate. An idle robot, or one whose task just ended, asks the
@@ -498,12 +449,13 @@ class RobotAgent:
         if self._exec is not None and (task is None or task.id != self._exec.task.id):
             self._abort(obs.now, "replanned" if task is not None else "no task")
         if task is not None and self._exec is None:
-            self._exec = _Execution.for_task(self, task, obs)
-            self.follower = self.follower_fast if task.kind == "exploration" else self.follower_precise
+            behaviour = make_behaviour(self.config.behaviours.get(task.kind, FALLBACK_BEHAVIOUR))
+            self._exec = Execution.start(task, behaviour, obs, _TaskContext(self, task))
+            self.navigator.use_follower(precise=behaviour.precise_stop)
             self._event(obs.now, "start", f"{self.id} starts {task.kind} {task.id}")
         if self._exec is None:
             return Command()
-        return self._exec.step(self, obs)
+        return self._exec.step(obs)
 
     @property
     def executing_task_id(self) -> str | None:
@@ -519,8 +471,7 @@ class RobotAgent:
             self.executions.append((ex.task.id, ex.work_t0, now))
         self._event(now, "abort", f"{self.id} stops {ex.task.kind} {ex.task.id}: {why}")
         self._exec = None
-        self.follower.clear()
-        self._path_goal = None
+        self.navigator.reset()
 
     def finish(self, now: float, ok: bool = True) -> None:
         """The current task's steps are done: complete it (or cancel if pointless)."""
@@ -537,8 +488,7 @@ class RobotAgent:
             self.node.cancel_task(ex.task.id)
             self._event(now, "cancel", f"{self.id} closed {ex.task.kind} {ex.task.id}: pointless")
         self._exec = None
-        self.follower.clear()
-        self._path_goal = None
+        self.navigator.reset()
 
     def give_up(self, now: float, why: str) -> None:
         """Release the current task and avoid it for a while."""
@@ -559,7 +509,7 @@ class RobotAgent:
         """Restart the task node (an empty database when ``wipe``), keeping the own map."""
         self.node.restart(wipe)
         self._exec = None
-        self.follower.clear()
+        self.navigator.follower.clear()
 
     def stop_planning(self) -> None:
         """From now on the robot only relays: its node syncs but plans nothing (end of run)."""
@@ -568,6 +518,14 @@ class RobotAgent:
     def relay(self, now: float, x: float, y: float) -> None:
         """One sync-only cycle of the task node at ``(x, y)`` (after :meth:`stop_planning`)."""
         self.node.tick(now, RobotState(x, y))
+
+    def request(self, kind: str, target: tuple[float, float, float]) -> Request:
+        """A new request: ``image`` of a target, or an instrument (``xrf_rock``,
+        ``xrf_ground``) at a point."""
+        self._req += 1
+        if kind == "image":
+            return ImageRequest(self._req, target)
+        return InstrumentRequest(self._req, kind, target)
 
     # ------------------------------------------------------------------ report
 
@@ -590,10 +548,12 @@ class RobotAgent:
         self._rocks_seen = len(self.analysed_rocks)
         executions, self.executions = tuple(self.executions), []
         events, self.events = tuple(self.events), []
-        observed = shape = None
+        observed = merged = None
+        shape = tuple(self.own.spec.shape) if (req.maps or req.merged) else None
         if req.maps:
-            mask = self.own.observed
-            observed, shape = np.packbits(mask.ravel()), tuple(mask.shape)
+            observed = np.packbits(self.own.observed.ravel())
+        if req.merged:
+            merged = np.packbits(self.share.merged.observed.ravel())
         path = self.follower.path
         return AgentReport(
             robot=self.id,
@@ -615,458 +575,92 @@ class RobotAgent:
             task_states=tuple(t.copy() for tid in req.task_ids if (t := db.get(tid)) is not None),
             observed=observed,
             observed_shape=shape,
+            merged_observed=merged,
         )
 
-    # ------------------------------------------------------------------ motion
 
-    def navigate(self, obs: Observation, goal: tuple[float, float], tol: float) -> tuple[Command, str]:
-        """Velocity goal toward ``goal``; status ``arrived``, ``moving`` or ``blocked``."""
-        xy = np.array([obs.x, obs.y])
-        if obs.now < self._escape_until:
-            return Command(vx=-ESCAPE_SPEED), "moving"  # backing out of a trap
-        if self._stuck(obs, xy):
-            return Command(vx=-ESCAPE_SPEED), "blocked"
-        if math.hypot(goal[0] - obs.x, goal[1] - obs.y) <= tol:
-            self.follower.clear()
-            self._path_goal = None
-            return Command(), "arrived"
-        stale = self._path_goal != goal or obs.now - self._path_t > 8.0
-        if not stale and self.follower.path is not None and self._obstacle_ahead(xy):
-            # The path was planned through ground seen since (often unknown then): an
-            # obstacle now lies on it, so the cost map is rebuilt and the path replanned.
-            self.share.refresh_local()
-            self.path_cost.invalidate()
-            stale = True
-        if stale or self.follower.path is None:
-            path = self.path_cost.plan(xy, np.asarray(goal, float), keep_out=self._keep_outs(obs.now))
-            self._path_t = obs.now
-            if path is None:
-                return Command(), "blocked"
-            if self._path_goal != goal:
-                self.follower.set_path(path, obs.now)
-            else:
-                # Same goal, fresher map: keep the follower's progress clock running.
-                self.follower.update_path(path)
-            self._path_goal = goal
-        c = self.follower.step(obs.now, xy, obs.yaw, self._ground_cost(xy, obs.yaw))
-        if c.status == "blocked":
-            return Command(), "blocked"
-        if c.status == "reached":
-            return Command(), "arrived"
-        vx, wz = c.vx, c.wz
-        if math.hypot(goal[0] - obs.x, goal[1] - obs.y) > OBSTACLE_FAN_OFF_WITHIN_M:
-            vx, wz = self._avoid_obstacles(obs, xy, vx, wz)
-        vx, wz, held_by = self._avoid_movers(obs, vx, wz)
-        if held_by is None:
-            self._held_since = None
-        elif self._held_since is None:
-            self._held_since = obs.now
-        elif obs.now - self._held_since >= MOVER_DETOUR_AFTER_S:
-            self._detour(obs, xy, goal, held_by)
-        # Slow down in turns: the lateral acceleration v·ω is what rolls a trotting robot
-        # over at speed (Spot fell turning at 1.5 m/s), so it is capped.
-        if abs(vx * wz) > LATERAL_ACCEL_MAX:
-            vx = math.copysign(LATERAL_ACCEL_MAX / abs(wz), vx)
-        return Command(vx, c.vy, wz), "moving"
+# ---------------------------------------------------------------------- the parts' views
 
-    def _keep_outs(self, now: float) -> np.ndarray | None:
-        """Discs the driven path must avoid now: a robot being detoured, recent traps."""
-        self._traps = [t for t in self._traps if t[3] > now]
-        discs = [t[:3] for t in self._traps]
-        if self._keep_out is not None and now < self._detour_until:
-            discs.extend(map(tuple, self._keep_out))
-        return np.array(discs, dtype=np.float64) if discs else None
 
-    def _stuck(self, obs: Observation, xy: np.ndarray) -> bool:
-        """Whether the robot has tried to move for ``STUCK_AFTER_S`` without getting anywhere.
+class _TaskContext:
+    """The robot as one task's behaviour sees it (:class:`~autonomy.behaviours.BehaviourContext`)."""
 
-        The follower's blocked clock restarts with every new goal, and a planner that keeps
-        switching tasks never lets it run out — while the robot stands trotting in place
-        (ANYmal in a 19° crater bowl, 400 s). This check is on the body's own displacement,
-        whatever the goal: a trapped robot backs out, keeps that spot out of its paths for
-        a while (``TRAP_HOLD_S``) and gives the task up.
-        """
-        ref = self._progress_ref
-        if ref is None or obs.now - self._last_nav > 1.0 or math.hypot(xy[0] - ref[1], xy[1] - ref[2]) > 0.6:
-            self._progress_ref = (obs.now, float(xy[0]), float(xy[1]))
-            self._last_nav = obs.now
-            return False
-        self._last_nav = obs.now
-        if obs.now - ref[0] < STUCK_AFTER_S:
-            return False
-        self._progress_ref = None
-        self._escape_until = obs.now + ESCAPE_S
-        self._traps.append((float(xy[0]), float(xy[1]), TRAP_RADIUS_M, obs.now + TRAP_HOLD_S))
-        self.follower.clear()
-        self._path_goal = None
-        self.stuck_events += 1
-        self._event(obs.now, "stuck", f"{self.id} made no headway for {STUCK_AFTER_S:.0f} s at "
-                    f"({xy[0]:.1f}, {xy[1]:.1f}): backs out, avoids the spot")
-        if self._exec is not None:
-            self.give_up(obs.now, "stuck")
-        return True
+    def __init__(self, agent: RobotAgent, task: Task) -> None:
+        self._agent = agent
+        self.task = task
+        self.robot_id = agent.id
+        self.config = agent.config
+        self.blocked = 0
 
-    def _ground_cost(self, xy: np.ndarray, yaw: float) -> float:
-        """Traversal cost of the ground under and just ahead of the robot (1 = flat, smooth).
+    def navigate(self, obs: Observation, goal: tuple[float, float], tol: float
+                 ) -> tuple[Command, NavStatus]:
+        return self._agent.navigator.navigate(obs, goal, tol)
 
-        The follower slows down in proportion: slopes, steps and rough ground are where a
-        trotting robot at full speed loses its footing. An obstacle (a rock) beside or just
-        ahead of the body counts as rough ground too: passing one at full trot, a swinging
-        foot lands on it (Spot fell passing a 0.47 m rock 0.4 m off its path).
-        """
-        f = np.array([math.cos(yaw), math.sin(yaw)])
-        left = np.array([-f[1], f[0]])
-        probe = xy + np.array([0.0 * f, 0.4 * f, 0.8 * f])
-        c = self.own.sample(self.own.cost, probe)
-        c = c[np.isfinite(c)]
-        cost = float(c.max()) if len(c) else 1.0
-        near = xy + np.array([0.5 * f + 0.45 * left, 0.5 * f - 0.45 * left, 0.9 * f,
-                              0.45 * left, -0.45 * left])
-        if _obstacle_at(self.own, near).any():
-            cost = max(cost, OBSTACLE_NEAR_COST)
-        return cost
-
-    def _obstacle_ahead(self, xy: np.ndarray, ahead_m: float = 3.0) -> bool:
-        """Whether the next ``ahead_m`` of the path cross an obstacle on the merged map."""
-        path = self.follower.path
-        if path is None or len(path) < 2:
-            return False
-        seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
-        s = np.concatenate([[0.0], np.cumsum(seg)])
-        i0 = int(np.argmin(np.linalg.norm(path - xy, axis=1)))
-        ss = np.arange(s[i0], min(s[-1], s[i0] + ahead_m), 0.1)
-        if len(ss) == 0:
-            return False
-        pts = np.column_stack([np.interp(ss, s, path[:, 0]), np.interp(ss, s, path[:, 1])])
-        # Skip the first half metre: the robot may be standing in an inflated margin.
-        pts = pts[np.linalg.norm(pts - xy, axis=1) > 0.5]
-        if len(pts) == 0:
-            return False
-        offs = [(0.0, 0.0), (0.25, 0.0), (-0.25, 0.0), (0.0, 0.25), (0.0, -0.25)]
-        probe = np.concatenate([pts + np.array(o) for o in offs])
-        # The own map first: it has this second's scans, the merged view may lag.
-        for gmap in (self.own, self.share.merged):
-            if _obstacle_at(gmap, probe).any():
-                return True
-        return False
-
-    def _avoid_obstacles(self, obs: Observation, xy: np.ndarray, vx: float, wz: float
-                         ) -> tuple[float, float]:
-        """Steer away from a mapped obstacle that came close to the body.
-
-        The path keeps its inflation margin from rocks, but a trotting robot drifts off it
-        in turns by a few decimetres (Spot, passing a 0.5 m tall rock 0.64 m off its path,
-        drifted onto it and fell). An obstacle inside the probe fan ahead turns the robot
-        away from it; one on the path itself is the replanning check's business
-        (:meth:`_obstacle_ahead`).
-        """
-        if vx <= 0:
-            return vx, wz
-        ang = _OBSTACLE_FAN_ANGLES + obs.yaw
-        pts = xy + np.column_stack([np.cos(ang), np.sin(ang)]) * _OBSTACLE_FAN_RANGES[:, None]
-        hit = _obstacle_at(self.own, pts)
-        if not hit.any():
-            return vx, wz
-        rel = _OBSTACLE_FAN_ANGLES[hit]
-        # Turn away from the side with the obstacle(s); weighted to the nearest bearings.
-        push = float(np.sum(-np.sign(rel) * np.cos(rel)))
-        # Steer only, never stop: the ground cost already slowed the robot, and a stop with
-        # a turn fought the follower's turn back (robots spun in place for minutes).
-        wz = float(np.clip(wz + 0.35 * push, -self.config.top_yaw_rate, self.config.top_yaw_rate))
-        return vx, wz
-
-    def _avoid_movers(self, obs: Observation, vx: float, wz: float
-                      ) -> tuple[float, float, np.ndarray | None]:
-        """Local avoidance of other robots seen by the lidar (the map leaves them out).
-
-        Something moving within ``AVOID_RANGE`` ahead slows the robot in proportion to the
-        gap and turns it to its right; two robots meeting head-on both keep right and pass.
-        On a detour (planned around the robot in the way) only a hard stop remains, so the
-        two do not hold each other again.
-
-        Returns:
-            (vx, wz, position of the robot holding this one back, or None).
-        """
-        m = self._movers
-        if m is None or len(m) == 0 or vx <= 0:
-            return vx, wz, None
-        rel = m - np.array([obs.x, obs.y])
-        dist = np.hypot(rel[:, 0], rel[:, 1])
-        bearing = wrap_angle(np.arctan2(rel[:, 1], rel[:, 0]) - obs.yaw)
-        ahead = (dist < AVOID_RANGE) & (np.abs(bearing) < np.radians(55))
-        if not ahead.any():
-            return vx, wz, None
-        k = int(np.flatnonzero(ahead)[np.argmin(dist[ahead])])
-        gap = float(dist[k])
-        if obs.now < self._detour_until:
-            if gap > 0.9:
-                return vx, wz, None
-            return 0.0, wz, m[k]
-        vx = min(vx, max(0.0, 0.5 * (gap - 0.9)))
-        wz = max(-self.config.top_yaw_rate, wz - 0.5)  # keep right
-        return vx, wz, (m[k] if vx < 0.1 else None)
-
-    def _detour(self, obs: Observation, xy: np.ndarray, goal: tuple[float, float],
-                other: np.ndarray) -> None:
-        """Plan around a robot that has held this one back for a while.
-
-        Two robots that each wait for the other to pass (one working at a rock in the
-        other's way, or both heading through one gap) would otherwise wait for ever: the
-        map leaves robots out, so the path runs through the other. The detour keeps a disc
-        around it out of this one query; if there is no way around, the blocked-robot
-        logic (give-up after no progress) takes over.
-        """
-        self._held_since = None
-        o = np.asarray(other, dtype=np.float64)
-        g = np.asarray(goal, dtype=np.float64)
-        if math.hypot(*(g - o)) < MOVER_KEEP_OUT_M:
-            return  # the goal is where the other robot stands: nothing to go round
-        keep = np.array([[o[0], o[1], MOVER_KEEP_OUT_M]])
-        # Keep right: a second disc closes the passage on our left of the other robot, so
-        # two robots detouring round each other at once pass on opposite sides (each on its
-        # right) instead of picking the same gap. Without a way on the right, either side.
-        u = (o - xy) / max(float(np.hypot(*(o - xy))), 1e-6)
-        keep_right = np.vstack([keep, [*(o + 1.2 * np.array([-u[1], u[0]])), 0.9]])
-        self.detours += 1
-        path = self.path_cost.plan(xy, g, keep_out=keep_right)
-        if path is not None:
-            keep = keep_right
-        else:
-            path = self.path_cost.plan(xy, g, keep_out=keep)
-        if path is None:
-            return
-        self.follower.update_path(path)
-        self._path_t = obs.now
-        self._keep_out = keep
-        self._detour_until = obs.now + MOVER_DETOUR_S
-        self._event(obs.now, "detour", f"{self.id} detours round a robot at "
-                    f"({other[0]:.1f}, {other[1]:.1f})")
+    def clear_path(self) -> None:
+        self._agent.navigator.reset()
 
     def face(self, obs: Observation, point: tuple[float, float]) -> tuple[Command, bool]:
-        """Turn in place toward ``point``; True once facing it."""
-        err = wrap_angle(math.atan2(point[1] - obs.y, point[0] - obs.x) - obs.yaw)
-        if abs(err) < 0.15:
-            return Command(), True
-        wz = float(np.clip(1.5 * err, -self.config.top_yaw_rate, self.config.top_yaw_rate))
-        if abs(wz) < 0.3:
-            wz = math.copysign(0.3, wz)
-        return Command(wz=wz), False
+        return self._agent.navigator.face(obs, point)
 
-    def request(self, kind: str, target: tuple[float, float, float]) -> Request:
-        """A new request: ``image`` of a target, or an instrument (``xrf_rock``,
-        ``xrf_ground``) at a point."""
-        self._req += 1
-        if kind == "image":
-            return ImageRequest(self._req, target)
-        return InstrumentRequest(self._req, kind, target)
+    def request_image(self, target: tuple[float, float, float]) -> Request:
+        return self._agent.request("image", target)
 
+    def request_instrument(self, instrument: str, target: tuple[float, float, float]) -> Request:
+        return self._agent.request(instrument, target)
 
-#: The probe fan of :meth:`RobotAgent._avoid_obstacles`: bearings (rad, 0 = ahead) and
-#: distances (m) from the base centre; the body's half-length is about 0.5 m.
-_OBSTACLE_FAN_ANGLES = np.radians(np.tile([-70.0, -40.0, -15.0, 0.0, 15.0, 40.0, 70.0], 2))
-_OBSTACLE_FAN_RANGES = np.repeat([0.5, 0.75], 7)
+    def send_to_mission_control(self, channel: str, payload: bytes) -> None:
+        self._agent.node.send_app("mc", channel, payload)
 
+    def event(self, now: float, kind: str, text: str) -> None:
+        self._agent._event(now, kind, text)
 
-def _obstacle_at(gmap: GridMap, xy: np.ndarray) -> np.ndarray:
-    """Whether each point lies on an observed obstacle cell of ``gmap``.
+    def create_task(self, kind: str, pos: tuple[float, float], params: dict | None,
+                    now: float, duration: float | None = None) -> Task:
+        return self._agent._create(kind, pos, params, now, duration)
 
-    Samples the cost layer (inf on obstacles, NaN where unseen) at the points only, instead
-    of building the whole-grid ``obstacle`` mask for a handful of probes.
-    """
-    return np.isposinf(gmap.sample(gmap.cost, xy))
+    def area_seen(self, xy: tuple[float, float]) -> bool:
+        return self._agent._area_seen(xy)
 
+    def record_rock(self, task_id: str, composition: dict) -> None:
+        self._agent.analysed_rocks.append((task_id, composition))
 
-# ---------------------------------------------------------------------- behaviours
+    def record_ground_sample(self, xy: tuple[float, float], value: float, now: float) -> bool:
+        return self._agent._record_ground_sample(xy, value, now)
 
+    def begin_work(self) -> None:
+        self._agent.node.begin_execution(self.task.id)
 
-@dataclass
-class _Step:
-    kind: str  # goto, face, arm, wait, image, xrf, charge, explore_check
-    goal: tuple[float, float] | None = None
-    tol: float = 0.5
-    seconds: float = 0.0
-    pose: str | None = None
-    point: tuple[float, float, float] | None = None
+    def finish(self, now: float, ok: bool = True) -> None:
+        self._agent.finish(now, ok)
+
+    def give_up(self, now: float, why: str) -> None:
+        self._agent.give_up(now, why)
 
 
-@dataclass
-class _Execution:
-    """A task being executed as a list of steps."""
+class _SourceContext:
+    """The robot as its task sources see it (:class:`~autonomy.task_sources.TaskSourceContext`)."""
 
-    task: Task
-    steps: list[_Step]
-    i: int = 0
-    t_step: float | None = None
-    work_t0: float | None = None
-    blocked: int = 0
-    pending: Request | None = None
-    result: object = None
+    def __init__(self, agent: RobotAgent) -> None:
+        self._agent = agent
+        self.robot_id = agent.id
+        self.config = agent.config
+        self.own_map = agent.own
+        self.merged_map = agent.share.merged
+        self.arena_mask = agent.arena_mask
+        self.frontier_config = agent.frontier_cfg
 
-    @staticmethod
-    def for_task(agent: RobotAgent, task: Task, obs: Observation) -> _Execution:
-        cfg, times = agent.config, agent.config.times
-        here = np.array([obs.x, obs.y])
-        p = np.array([task.x, task.y])
-        d = p - here
-        dist = float(np.linalg.norm(d))
-        u = d / dist if dist > 1e-6 else np.array([math.cos(obs.yaw), math.sin(obs.yaw)])
-        tp = (float(p[0]), float(p[1]))
-        if task.kind == "exploration":
-            steps = [_Step("goto", tp, tol=1.5)]
-        elif task.kind == "rock_candidate":
-            # A context image needs the rock in view within a few metres, not a precise stop.
-            stand = p - u * min(2.5, max(dist, 1.5))
-            steps = [
-                _Step("goto", (float(stand[0]), float(stand[1])), tol=1.2),
-                _Step("face", tp),
-                _Step("wait", seconds=times.image_s),
-                _Step("image", point=(tp[0], tp[1], 0.0)),
-            ]
-        elif task.kind == "rock_analysis":
-            r = 0.5 * float(task.params.get("size", 0.4))
-            off = max(cfg.arm_reach, r + 0.7)
-            stand = p - u * off
-            # Grind the rock's near flank, half a radius in from its centre, near its top.
-            tool = p - u * 0.5 * r
-            steps = [
-                _Step("arm", pose="stowed"),
-                _Step("goto", (float(stand[0]), float(stand[1])), tol=0.25),
-                _Step("face", tp),
-                _Step("arm", pose="grind", point=(float(tool[0]), float(tool[1]), float("nan"))),
-                _Step("wait", seconds=times.grind_s),
-                _Step("arm", pose="closeup", point=(float(tool[0]), float(tool[1]), float("nan"))),
-                _Step("wait", seconds=times.closeup_s),
-                _Step("image", point=(tp[0], tp[1], 0.0)),
-                _Step("arm", pose="grind", point=(float(tool[0]), float(tool[1]), float("nan"))),
-                _Step("wait", seconds=times.xrf_s),
-                _Step("xrf", point=(tp[0], tp[1], 0.0)),
-                _Step("arm", pose="stowed"),
-            ]
-        elif task.kind == "ground_analysis":
-            stand = p - u * cfg.arm_reach
-            steps = [
-                _Step("arm", pose="stowed"),
-                _Step("goto", (float(stand[0]), float(stand[1])), tol=0.3),
-                _Step("face", tp),
-                _Step("arm", pose="grind", point=(tp[0], tp[1], float("nan"))),
-                _Step("wait", seconds=times.ground_s),
-                _Step("xrf", point=(tp[0], tp[1], 0.0)),
-                _Step("arm", pose="stowed"),
-            ]
-        elif task.kind == "recharge":
-            steps = [_Step("goto", tp, tol=1.5), _Step("charge", seconds=times.recharge_s)]
-        else:
-            steps = [_Step("goto", tp, tol=0.5), _Step("wait", seconds=task.duration)]
-        if not cfg.arm:
-            steps = [s for s in steps if s.kind != "arm"]
-        return _Execution(task, steps)
+    def tasks(self) -> list[Task]:
+        return self._agent.node.db.tasks
 
-    def step(self, agent: RobotAgent, obs: Observation) -> Command:
-        now = obs.now
-        while self.i < len(self.steps):
-            s = self.steps[self.i]
-            if self.t_step is None:
-                self.t_step = now
-            if s.kind == "goto":
-                if self.task.kind == "exploration":
-                    left = agent._unknown_near((self.task.x, self.task.y), agent.frontier_cfg.view_radius)
-                    if left <= agent.frontier_cfg.min_gain * agent.frontier_cfg.done_fraction:
-                        agent.finish(now, ok=False)
-                        return Command()
-                cmd, status = agent.navigate(obs, s.goal, s.tol)
-                if status == "moving":
-                    return cmd
-                if status == "blocked":
-                    self.blocked += 1
-                    agent.follower.clear()
-                    agent._path_goal = None
-                    if self.blocked >= 3:
-                        agent.give_up(now, "no progress / no path")
-                        return Command()
-                    return Command()
-                self._next(now, agent)
-                continue
-            if s.kind == "face":
-                cmd, ok = agent.face(obs, s.goal)
-                if not ok and now - self.t_step < 20.0:
-                    return cmd
-                self._next(now, agent)
-                continue
-            if s.kind == "arm":
-                cmd = Command(arm=ArmPose(s.pose, s.point))
-                if now - self.t_step < 0.6 or (not obs.arm_reached and now - self.t_step < 20.0):
-                    return cmd
-                self._next(now, agent)
-                continue
-            if s.kind == "wait":
-                if now - self.t_step < s.seconds:
-                    return Command()
-                self._next(now, agent)
-                continue
-            if s.kind in ("image", "xrf"):
-                if self.pending is None:
-                    # The request names the instrument's target: a rock or the ground.
-                    kind = s.kind if s.kind == "image" else (
-                        "xrf_rock" if self.task.kind == "rock_analysis" else "xrf_ground")
-                    self.pending = agent.request(kind, s.point)
-                    return Command(requests=[self.pending])
-                if self.pending.id not in obs.results:
-                    if now - self.t_step > 10.0:  # the instrument never answered
-                        self.pending = None
-                        self._next(now, agent)
-                        continue
-                    return Command()
-                self.result = obs.results[self.pending.id]
-                self._deliver(agent, s.kind, now)
-                self.pending = None
-                self._next(now, agent)
-                continue
-            if s.kind == "charge":
-                if obs.battery < 0.98 and now - self.t_step < s.seconds:
-                    return Command(charging=True)
-                self._next(now, agent)
-                continue
-            self._next(now, agent)
-        agent.finish(now, ok=True)
-        return Command()
+    def live_near(self, kind: str, xy: np.ndarray, radius: float, include_done: bool) -> bool:
+        return self._agent._live_near(kind, xy, radius, include_done)
 
-    def _next(self, now: float, agent: RobotAgent) -> None:
-        s = self.steps[self.i]
-        self.i += 1
-        self.t_step = None
-        if s.kind == "goto" and self.work_t0 is None:
-            # Arrived: from here on the time is work on the task (duplicated if others do it).
-            self.work_t0 = now
-            agent.node.begin_execution(self.task.id)
+    def area_seen(self, xy: tuple[float, float]) -> bool:
+        return self._agent._area_seen(xy)
 
-    def _deliver(self, agent: RobotAgent, kind: str, now: float) -> None:
-        t = self.task
-        if kind == "image" and t.kind == "rock_candidate":
-            img = self.result.data if isinstance(self.result, ImageResult) else b""
-            head = json.dumps({"task": t.id, "x": t.x, "y": t.y,
-                               "size": t.params.get("size", 0.0), "by": agent.id}).encode()
-            agent.node.send_app("mc", IMAGE_CHANNEL, len(head).to_bytes(2, "big") + head + bytes(img))
-            agent._event(now, "image", f"{agent.id} sent a context image of {t.id} ({len(img)} B)")
-        elif kind == "xrf" and t.kind == "rock_analysis":
-            comp = dict(self.result.composition) if isinstance(self.result, RockComposition) else {}
-            agent.analysed_rocks.append((t.id, comp))
-            agent.node.send_app("mc", RESULT_CHANNEL, json.dumps(
-                {"task": t.id, "kind": "rock", "x": t.x, "y": t.y, "composition": comp}).encode())
-            agent._event(now, "xrf", f"{agent.id} analysed rock {t.id}: {comp}")
-        elif kind == "xrf" and t.kind == "ground_analysis":
-            value = float(self.result.tio2) if isinstance(self.result, GroundSample) else 0.0
-            agent.ground_samples.append((t.x, t.y, value))
-            new = agent.deposit.add_sample((t.x, t.y), value, inside=None)
-            arena = agent.arena_mask
-            spec = agent.own.spec
-            for q in new:
-                iy, ix = spec.cell_of(np.array([q]))
-                if agent._live_near("ground_analysis", np.asarray(q), 0.5, include_done=True):
-                    continue  # already planned (the rough grid, or another dense sample)
-                if spec.contains_cell(iy, ix)[0] and arena[int(iy[0]), int(ix[0])]:
-                    agent._create("ground_analysis", q, {"dense": True}, now,
-                                  duration=agent.config.times.ground_s)
-            agent.node.send_app("mc", RESULT_CHANNEL, json.dumps(
-                {"task": t.id, "kind": "ground", "x": t.x, "y": t.y, "TiO2": value}).encode())
-            if value >= agent.deposit.threshold:
-                agent._event(now, "titanium", f"{agent.id} found TiO2 {value:.3f} at ({t.x:.1f}, {t.y:.1f})")
+    def create_task(self, kind: str, pos: tuple[float, float], params: dict | None,
+                    now: float, duration: float | None = None) -> Task:
+        return self._agent._create(kind, pos, params, now, duration)
+
+    def cancel_task(self, task_id: str) -> None:
+        self._agent.node.cancel_task(task_id)

@@ -12,8 +12,9 @@ import math
 import numpy as np
 import pytest
 
-import autonomy.agent as agent_mod
+import autonomy.navigator as nav_mod
 from autonomy.agent import AgentConfig, Observation, RobotAgent
+from autonomy.navigator import NavStatus
 from autonomy.network import LinkParams, SimNetwork
 from autonomy.utility import Weights
 
@@ -51,8 +52,8 @@ def _drive(a: RobotAgent, goal: tuple[float, float], other: np.ndarray, seconds:
         if k == 0:
             a.share.refresh_local()
         a.path_cost.now = now
-        cmd, status = a.navigate(obs, goal, 0.3)
-        if status == "arrived":
+        cmd, status = a.navigator.navigate(obs, goal, 0.3)
+        if status == NavStatus.ARRIVED:
             return True, closest
         yaw += cmd.wz * dt
         x += (cmd.vx * math.cos(yaw) - cmd.vy * math.sin(yaw)) * dt
@@ -75,8 +76,8 @@ def test_robot_in_the_way_is_passed_by_a_detour() -> None:
 def test_without_detours_the_robot_waits_behind_the_other(monkeypatch: pytest.MonkeyPatch) -> None:
     # The reference: the same scene with the detour switched off never gets there — this is
     # the mutual wait that froze both explorers for 90 s in the ESRIC mission.
-    monkeypatch.setattr(agent_mod, "MOVER_DETOUR_AFTER_S", math.inf)
-    monkeypatch.setattr(agent_mod, "STUCK_AFTER_S", math.inf)  # its own fallback, also off
+    monkeypatch.setattr(nav_mod, "MOVER_DETOUR_AFTER_S", math.inf)
+    monkeypatch.setattr(nav_mod, "STUCK_AFTER_S", math.inf)  # its own fallback, also off
     a = _agent()
     arrived, _ = _drive(a, (16.0, 10.0), np.array([8.0, 10.0]), 60.0)
     assert not arrived and a.detours == 0
@@ -107,8 +108,8 @@ def _drift_drive(a: RobotAgent, goal: tuple[float, float], rock: tuple[float, fl
         if scan:
             a.share.refresh_local()
         a.path_cost.now = now
-        cmd, status = a.navigate(obs, goal, 0.3)
-        if status == "arrived":
+        cmd, status = a.navigator.navigate(obs, goal, 0.3)
+        if status == NavStatus.ARRIVED:
             break
         yaw += cmd.wz * dt
         drift = 0.6 * cmd.vx  # metres sideways per metre forward, to the right
@@ -123,7 +124,7 @@ def test_robot_drifting_toward_a_rock_steers_off_it(monkeypatch: pytest.MonkeyPa
     # margin, the drift carries the body toward it; the probe fan must keep the body off.
     rock = (8.0, 9.2)
     with_fan = _drift_drive(_agent(), (16.0, 10.0), rock, 40.0)
-    monkeypatch.setattr(agent_mod, "OBSTACLE_FAN_OFF_WITHIN_M", math.inf)
+    monkeypatch.setattr(nav_mod, "OBSTACLE_FAN_OFF_WITHIN_M", math.inf)
     without = _drift_drive(_agent(), (16.0, 10.0), rock, 40.0)
     assert with_fan >= 0.6  # the body (half-width ~0.25 m) stays off the 0.5 m block
     assert without < 0.45  # the reference, fan off, drifts onto it
@@ -131,7 +132,7 @@ def test_robot_drifting_toward_a_rock_steers_off_it(monkeypatch: pytest.MonkeyPa
 
 def test_a_robot_that_gets_nowhere_backs_out_and_avoids_the_spot() -> None:
     # The body does not move whatever is commanded (trotting in place on a slope it cannot
-    # climb): after STUCK_AFTER_S of trying, the robot reports blocked, walks backwards for
+    # climb): after STUCK_AFTER_S of trying, the robot reports stuck, walks backwards for
     # ESCAPE_S, and its next path keeps the trap's disc clear.
     a = _agent()
     pts = _flat_scan()
@@ -145,14 +146,14 @@ def test_a_robot_that_gets_nowhere_backs_out_and_avoids_the_spot() -> None:
         if k == 0:
             a.share.refresh_local()
         a.path_cost.now = now
-        cmds.append((now, *a.navigate(obs, (16.0, 10.0), 0.3)))
+        cmds.append((now, *a.navigator.navigate(obs, (16.0, 10.0), 0.3)))
     assert a.stuck_events == 1
-    t_stuck = next(t for t, _c, st in cmds if st == "blocked")
-    assert agent_mod.STUCK_AFTER_S <= t_stuck <= agent_mod.STUCK_AFTER_S + 1.0
-    backing = [c.vx for t, c, _ in cmds if t_stuck < t < t_stuck + agent_mod.ESCAPE_S - 0.2]
+    t_stuck = next(t for t, _c, st in cmds if st == NavStatus.STUCK)
+    assert nav_mod.STUCK_AFTER_S <= t_stuck <= nav_mod.STUCK_AFTER_S + 1.0
+    backing = [c.vx for t, c, _ in cmds if t_stuck < t < t_stuck + nav_mod.ESCAPE_S - 0.2]
     assert backing and all(v < 0 for v in backing)
     # Planned from just outside the trap, the path goes round the spot where it stood.
     path = a.path_cost.plan(np.array([6.5, 10.0]), np.array([16.0, 10.0]),
-                            keep_out=a._keep_outs(t_stuck + 1.0))
+                            keep_out=a.navigator.keep_outs(t_stuck + 1.0))
     dense = np.concatenate([np.linspace(p, q, 30) for p, q in zip(path[:-1], path[1:], strict=True)])
-    assert np.hypot(dense[:, 0] - 8.0, dense[:, 1] - 10.0).min() >= agent_mod.TRAP_RADIUS_M - 0.2
+    assert np.hypot(dense[:, 0] - 8.0, dense[:, 1] - 10.0).min() >= nav_mod.TRAP_RADIUS_M - 0.2
