@@ -196,11 +196,13 @@ class ReportRequest:
         tasks: A snapshot of the whole task database (the checker's view of the replica).
         task_ids: The current state of just these tasks (cheap, for frequent checks).
         maps: The map digest (observed cells of the own map).
+        merged: The observed cells of the robot's merged view of the team's maps.
     """
 
     tasks: bool = False
     task_ids: tuple[str, ...] = ()
     maps: bool = False
+    merged: bool = False
 
 
 @dataclass
@@ -230,6 +232,7 @@ class AgentReport:
         task_states: The requested tasks' states (those it knows).
         observed: Observed cells of its own map, bit-packed (when requested).
         observed_shape: Shape of the unpacked map.
+        merged_observed: Observed cells of its merged view, bit-packed (when requested).
     """
 
     robot: str
@@ -251,13 +254,21 @@ class AgentReport:
     task_states: tuple[Task, ...] = ()
     observed: np.ndarray | None = None
     observed_shape: tuple[int, int] | None = None
+    merged_observed: np.ndarray | None = None
 
     def observed_mask(self) -> np.ndarray | None:
-        """The observed cells as a boolean grid (None when the report has no map)."""
-        if self.observed is None or self.observed_shape is None:
+        """The own map's observed cells as a boolean grid (None when not in the report)."""
+        return self._unpack(self.observed)
+
+    def merged_mask(self) -> np.ndarray | None:
+        """The merged view's observed cells as a boolean grid (None when not in the report)."""
+        return self._unpack(self.merged_observed)
+
+    def _unpack(self, bits: np.ndarray | None) -> np.ndarray | None:
+        if bits is None or self.observed_shape is None:
             return None
         n = self.observed_shape[0] * self.observed_shape[1]
-        return np.unpackbits(self.observed, count=n).astype(bool).reshape(self.observed_shape)
+        return np.unpackbits(bits, count=n).astype(bool).reshape(self.observed_shape)
 
 
 # ---------------------------------------------------------------------- wire form

@@ -273,6 +273,10 @@ class ObstacleFan:
     #: half-length is about 0.5 m.
     ANGLES = np.radians(np.tile([-70.0, -40.0, -15.0, 0.0, 15.0, 40.0, 70.0], 2))
     RANGES = np.repeat([0.5, 0.75], 7)
+    #: Hits within this bearing of straight ahead mean the body is heading into it (rad).
+    DEAD_AHEAD = np.radians(20.0)
+    #: Speed while turning away from an obstacle dead ahead (m/s).
+    DEAD_AHEAD_SPEED = 0.25
 
     def __init__(self, gmap: GridMap, top_yaw_rate: float) -> None:
         self.map = gmap
@@ -292,6 +296,15 @@ class ObstacleFan:
         rel = self.ANGLES[hit]
         # Turn away from the side with the obstacle(s); weighted to the nearest bearings.
         push = float(np.sum(-np.sign(rel) * np.cos(rel)))
+        if np.any(np.abs(rel) < self.DEAD_AHEAD):
+            # An obstacle dead ahead has no side: its hits cancel, and the fan then undid
+            # the follower's turn back to its path while the robot trotted on into the rock
+            # (Spot, ESRIC seed 3 at 64 s: 0.58 m/s into a 0.38 m rock, and fell). Turn the
+            # way the follower already turns (toward its path), else keep right, and slow
+            # to a walk so the turn is made before the body gets there.
+            side = math.copysign(1.0, wz) if abs(wz) > 0.05 else (math.copysign(1.0, push) if push else -1.0)
+            push = side * max(abs(push), 1.0)
+            vx = min(vx, self.DEAD_AHEAD_SPEED)
         # Steer only, never stop: the ground cost already slowed the robot, and a stop with
         # a turn fought the follower's turn back (robots spun in place for minutes).
         wz = float(np.clip(wz + 0.35 * push, -self.top_yaw_rate, self.top_yaw_rate))

@@ -148,7 +148,9 @@ class TaskDB:
         """Task id → state hash for every task in the given buckets."""
         out: dict[str, int] = {}
         for b in buckets:
-            for tid in self._bucket_members[b]:
+            # Sorted: a set's order follows Python's per-process string hashing, and the
+            # frame's bytes (so its compressed size on a capped link) must not.
+            for tid in sorted(self._bucket_members[b]):
                 out[tid] = int(self._hash[self._slot[tid]])
         return out
 
@@ -156,7 +158,7 @@ class TaskDB:
         """Own tasks in ``buckets`` that the peer lacks or holds in another state."""
         out = []
         for b in buckets:
-            for tid in self._bucket_members[b]:
+            for tid in sorted(self._bucket_members[b]):
                 if peer.get(tid) != int(self._hash[self._slot[tid]]):
                     out.append(self._tasks[tid])
         return out

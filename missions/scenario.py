@@ -297,6 +297,81 @@ class SecuritySpec(_Strict):
     intruders: Annotated[int, Field(ge=0, le=10)] = 0
 
 
+def _task_source(name: str) -> str:
+    from autonomy.task_sources import task_source_names
+    from missions.control import mc_source_names
+
+    known = sorted(set(task_source_names()) | set(mc_source_names()))
+    if name not in known:
+        raise ValueError(_one_of("task source", name, known))
+    return name
+
+
+def _behaviour(name: str) -> str:
+    from autonomy.behaviours import behaviour_names
+
+    if name not in behaviour_names():
+        raise ValueError(_one_of("behaviour", name, behaviour_names()))
+    return name
+
+
+def _task_kind(name: str) -> str:
+    from autonomy.tasks import kind_names
+
+    if name not in kind_names():
+        raise ValueError(_one_of("task kind", name, kind_names()))
+    return name
+
+
+def _term(name: str) -> str:
+    from missions.evaluation import term_names
+
+    if name not in term_names():
+        raise ValueError(_one_of("evaluation term", name, term_names()))
+    return name
+
+
+def _panel(name: str) -> str:
+    from missions.recording import panel_names
+
+    if name not in panel_names():
+        raise ValueError(_one_of("recording panel", name, panel_names()))
+    return name
+
+
+TaskSourceName = Annotated[str, AfterValidator(_task_source)]
+BehaviourName = Annotated[str, AfterValidator(_behaviour)]
+TaskKindName = Annotated[str, AfterValidator(_task_kind)]
+TermName = Annotated[str, AfterValidator(_term)]
+PanelName = Annotated[str, AfterValidator(_panel)]
+
+
+class MissionSpec(_Strict):
+    """The mission's parts, each a registered name (the defaults are ESRIC's).
+
+    Attributes:
+        task_sources: Where tasks come from: mission control's (``ground_grid``,
+            ``operator_review``; :mod:`missions.control`) and the robots' own
+            (``frontiers``, ``rock_candidates``, ``dense_ground_samples``;
+            :mod:`autonomy.task_sources`).
+        behaviours: Task kind → the behaviour that executes it (:mod:`autonomy.behaviours`);
+            kinds without one use ``visit`` (go there, wait the task's duration).
+        evaluation: Summary sections (:mod:`missions.evaluation`).
+        recording: Recording panels (:mod:`missions.recording`).
+    """
+
+    task_sources: list[TaskSourceName] = Field(default_factory=lambda: [
+        "ground_grid", "operator_review", "frontiers", "rock_candidates", "dense_ground_samples"])
+    behaviours: dict[TaskKindName, BehaviourName] = Field(default_factory=lambda: {
+        "exploration": "explore", "rock_candidate": "context_image",
+        "rock_analysis": "rock_analysis", "ground_analysis": "ground_analysis",
+        "recharge": "recharge"})
+    evaluation: list[TermName] = Field(default_factory=lambda: [
+        "coverage", "robots", "tasks", "science", "comms", "reliability"])
+    recording: list[PanelName] = Field(default_factory=lambda: [
+        "robots", "coverage", "tasks", "paths", "lidar", "utilities", "maps", "log"])
+
+
 class Scenario(_Strict):
     """A whole mission."""
 
@@ -317,6 +392,7 @@ class Scenario(_Strict):
     faults: list[FaultSpec] = Field(default_factory=list)
     security: SecuritySpec = SecuritySpec()
     stop_at_coverage: Frac | None = None
+    mission: MissionSpec = MissionSpec()
 
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:

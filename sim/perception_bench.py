@@ -27,10 +27,10 @@ from autonomy.frontiers import find_targets
 from autonomy.mapping import GridMap, GridSpec
 from autonomy.mapshare import MapShare
 from autonomy.pathplan import GridPathCost, distance_field
-from autonomy.perception_bench import Timer, budget_ms_per_sim_s, loop_share
 from autonomy.rocks import RockTracker, evaluate_candidates
 from autonomy.seeding import stream
 from sim.lidar import Lidar, LidarPattern, yaw_rotation
+from sim.perception_budget import Timer, budget_ms_per_sim_s, loop_share
 from worlds.generators import make_world
 from worlds.terrain import World
 

@@ -85,15 +85,16 @@ def test_adding_a_robot_leaves_the_others_noise_alone():
 
 
 def test_mission_gives_each_robot_its_own_lidar_stream():
-    """The runner's per-robot dict uses this derivation (checked without building a scene)."""
-    import inspect
+    """Each robot's sensors draw from ``stream(seed, "lidar", name)``, no one else's."""
+    from missions.runner import Mission, RunOptions
+    from missions.scenario import load_scenario
 
-    from missions import runner
-
-    src = inspect.getsource(runner.Mission)
-    assert 'stream(scn.seed, "lidar", r.name)' in src
-    assert "self.lidar_rngs[r.name]" in src
-    assert runner.stream is stream
+    m = Mission(load_scenario("esric", ["seed=5"]), RunOptions(duration_s=1.0, record=False))
+    rngs = [r.sim.rng for r in m.robots]
+    assert len({id(g) for g in rngs}) == len(rngs)
+    for r in m.robots:
+        expect = stream(5, "lidar", r.name).random(4)
+        np.testing.assert_array_equal(r.sim.rng.random(4), expect)
 
 
 @pytest.mark.parametrize("seed", [-1, 2**32, 2**40, -(2**31)])

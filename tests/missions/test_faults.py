@@ -14,10 +14,13 @@ import mujoco
 import numpy as np
 import pytest
 
+from autonomy.messages import ReportRequest
 from missions.runner import Mission, RunOptions
 from missions.scenario import FaultSpec, load_scenario
 
-DEATH_S, DAMAGE_S, BATTERY_S = 4.0, 2.0, 6.0
+# ANYmal may turn in place for its first seconds (it did for ~3 s with its own lidar noise
+# stream), so it dies at 6 s, after it has walked.
+DEATH_S, DAMAGE_S, BATTERY_S = 6.0, 2.0, 6.0
 DROPOUT = (12.0, 10.0)  # (start, duration) of Spot's lidar dropout
 NOISE = (12.0, 10.0)  # the Husky's noise burst
 REBOOT_S = 30.0
@@ -47,15 +50,17 @@ def faulted(tmp_path_factory):
     def sample(t: float) -> None:
         d = m.scene.data
         row = {"t": t}
-        for r in m.rt:
+        for r in m.robots:
             h = m.scene.robot(r.name)
+            # Through the port, as the mission itself does (the ledger keeps what it drains).
+            rep = m._pull(r, ReportRequest(tasks=True, maps=True))
             row[r.name] = {
                 "xy": d.xpos[h.base_body, :2].copy(),
-                "battery": r.battery.charge,
-                "health": r.health.health,
-                "tasks": len(r.agent.node.db.tasks),
-                "observed": int(r.agent.own.observed.sum()),
-                "noise": r.lidar.pattern.range_noise,
+                "battery": r.sim.battery.charge,
+                "health": r.sim.health.health,
+                "tasks": len(rep.tasks),
+                "observed": int(rep.observed_mask().sum()),
+                "noise": r.sim.lidar.pattern.range_noise,
             }
         row["anymal_sent"] = sum(m.net.link_stats("anymal", p).sent for p in m.net.nodes
                                  if p != "anymal")

@@ -1,8 +1,9 @@
-"""Simulator-free pieces of the perception benchmark: timing helpers and the budget model.
+"""The perception benchmark's timing helpers and budget model (no world, no physics).
 
-The benchmark that needs a world lives in :mod:`sim.perception_bench` (autonomy may not
-depend on the world or the simulator); what it measures is folded here into the docs/design.md §8.2 budget: the ms
-of wall time that sensing, mapping and planning cost per simulated second for a team.
+:mod:`sim.perception_bench` measures; this folds what it measured into the
+docs/design.md §8.2 budget: the ms of wall time that sensing, mapping and planning cost per
+simulated second for a team. A benchmark tool, so it lives beside the bench, not in the
+on-robot code of ``autonomy/``.
 """
 
 from __future__ import annotations

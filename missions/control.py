@@ -1,0 +1,208 @@
+"""Mission control: its task node, its operators and the task sources it runs.
+
+Mission control is one more node of the team's network (id ``mc``), behind the narrow,
+delayed link. What it adds to the team's work comes from small registered **task sources**
+(the scenario's ``mission.task_sources`` names them; the robots run their own, see
+:mod:`autonomy.task_sources`):
+
+* ``ground_grid`` — the rough grid of ground-analysis points over the arena, created at the
+  start when some robot can analyse the ground;
+* ``operator_review`` — context images of rock candidates go to the operators' desk; a
+  confirmed candidate becomes a ``rock_analysis`` task.
+
+A new source is a class with ``start`` / ``on_message`` / ``tick`` hooks and one
+:func:`register_mc_source` line.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from typing import Protocol
+
+import numpy as np
+
+from autonomy.agent_sync import NodeConfig, RobotState, TaskNode
+from autonomy.codec import Keyring
+from autonomy.network import MC, Transport
+from autonomy.utility import RobotProfile
+from missions.metrics import points_in_polygon
+from missions.operators import Candidate, OperatorDesk, ground_grid
+
+#: Application channels the robots send on (their behaviours name them).
+IMAGE_CHANNEL = "image"
+RESULT_CHANNEL = "result"
+#: Mission control's link is narrow and delayed: it digests each robot no more often.
+MC_SYNC_PERIOD_S = 15.0
+
+
+class MissionControlSource(Protocol):
+    """A task source at mission control."""
+
+    def start(self, mc: MissionControl) -> None:
+        """Called once, before the first tick."""
+
+    def on_message(self, mc: MissionControl, t: float, src: str, channel: str, payload: bytes) -> bool:
+        """Handle an application payload; True when it was this source's. Raise
+        ``ValueError``/``KeyError``/``TypeError`` for a malformed one (counted, logged)."""
+
+    def tick(self, mc: MissionControl, t: float) -> None:
+        """Once a mission-control cycle, after the inbox."""
+
+
+_MC_SOURCES: dict[str, Callable[[], MissionControlSource]] = {}
+
+
+def register_mc_source(name: str, factory: Callable[[], MissionControlSource]) -> None:
+    """Register a mission-control task source under ``name`` (a scenario can then name it)."""
+    _MC_SOURCES[name] = factory
+
+
+def mc_source_names() -> list[str]:
+    """Registered mission-control task sources."""
+    return sorted(_MC_SOURCES)
+
+
+def make_mc_source(name: str) -> MissionControlSource:
+    """A new source by name.
+
+    Raises:
+        KeyError: Unknown name; the message lists what exists.
+    """
+    try:
+        return _MC_SOURCES[name]()
+    except KeyError:
+        raise KeyError(f"unknown mission-control task source {name!r}; expected one of: "
+                       f"{', '.join(mc_source_names())}") from None
+
+
+class MissionControl:
+    """Mission control's node, desk and sources.
+
+    Args:
+        transport: Its radio (at the base).
+        base: Where it stands.
+        team: Robot names (each digested every ``MC_SYNC_PERIOD_S``).
+        keyring: The team's keys (None: unsigned).
+        authorized: Ids allowed to create tasks.
+        desk: The operators.
+        arena: The mission area polygon.
+        grid_spacing: Spacing of the rough ground grid (m).
+        ground_duration_s: Duration of a ground analysis (s).
+        analysis_duration_s: Duration of a rock analysis's measurement (s).
+        sources: Task sources, in order.
+        ground_grid_wanted: Whether some robot values ground analysis.
+        log: ``log(t, kind, text)`` for the mission log.
+    """
+
+    def __init__(self, transport: Transport, base: tuple[float, float], team: list[str],
+                 keyring: Keyring | None, authorized: set[str], desk: OperatorDesk,
+                 arena: np.ndarray, grid_spacing: float, ground_duration_s: float,
+                 analysis_duration_s: float, sources: list[MissionControlSource],
+                 ground_grid_wanted: bool, log: Callable[[float, str, str], None]) -> None:
+        self.node = TaskNode(MC, RobotProfile(MC, {}), None, transport,
+                             NodeConfig(peer_sync_period_s={r: MC_SYNC_PERIOD_S for r in team}),
+                             keyring=keyring, authorized=authorized)
+        self.base = base
+        self.desk = desk
+        self.arena = arena
+        self.grid_spacing = grid_spacing
+        self.ground_duration_s = ground_duration_s
+        self.analysis_duration_s = analysis_duration_s
+        self.ground_grid_wanted = ground_grid_wanted
+        self.sources = sources
+        self.log = log
+        #: The rough ground grid's points (empty when no source made one).
+        self.grid_points = np.zeros((0, 2))
+        #: Science results received (rock compositions, ground samples).
+        self.results: list[dict] = []
+        for s in sources:
+            s.start(self)
+
+    @property
+    def db(self):
+        """Mission control's replica of the task database."""
+        return self.node.db
+
+    @property
+    def decode_errors(self):
+        """Rejected frames and payloads, by reason."""
+        return self.node.decode_errors
+
+    def create_task(self, kind: str, pos: tuple[float, float], params: dict, duration: float):
+        """Create a task authored by mission control."""
+        return self.node.create_task(kind, pos, params, duration)
+
+    def tick(self, t: float) -> None:
+        """Sync, then the inbox through the sources, then each source's cycle."""
+        self.node.tick(t, RobotState(self.base[0], self.base[1]))
+        for src, channel, payload in self.node.app_inbox:
+            try:
+                for s in self.sources:
+                    if s.on_message(self, t, src, channel, payload):
+                        break
+                else:
+                    if channel == RESULT_CHANNEL:
+                        self.results.append(json.loads(payload))
+            except (ValueError, KeyError, TypeError) as exc:
+                self.node.decode_errors["app"] += 1
+                self.log(t, "reject", f"mc rejected a {channel} payload from {src}: {exc}")
+        self.node.app_inbox.clear()
+        for s in self.sources:
+            s.tick(self, t)
+
+    def relay(self, t: float) -> None:
+        """A sync-only cycle (the end of a run)."""
+        self.node.tick(t, RobotState(self.base[0], self.base[1]))
+
+
+class GroundGrid:
+    """The rough grid of ground-analysis points, created once at the start."""
+
+    def start(self, mc: MissionControl) -> None:
+        if not mc.ground_grid_wanted:
+            return
+        pts = ground_grid(mc.arena, mc.grid_spacing, lambda p: points_in_polygon(p, mc.arena))
+        mc.grid_points = pts
+        for p in pts:
+            mc.create_task("ground_analysis", (float(p[0]), float(p[1])), {"grid": True},
+                           mc.ground_duration_s)
+
+    def on_message(self, mc: MissionControl, t: float, src: str, channel: str, payload: bytes) -> bool:
+        return False
+
+    def tick(self, mc: MissionControl, t: float) -> None:
+        pass
+
+
+class OperatorReview:
+    """Context images to the operators; a confirmed rock becomes a ``rock_analysis`` task."""
+
+    def start(self, mc: MissionControl) -> None:
+        pass
+
+    def on_message(self, mc: MissionControl, t: float, src: str, channel: str, payload: bytes) -> bool:
+        if channel != IMAGE_CHANNEL:
+            return False
+        # Wire form of a context image: 2-byte header length, JSON header, image bytes.
+        n = int.from_bytes(payload[:2], "big")
+        head = json.loads(payload[2: 2 + n])
+        cand = Candidate(str(head["task"]), (float(head["x"]), float(head["y"])),
+                         float(head.get("size", 0.0)), src, len(payload) - 2 - n)
+        if mc.desk.submit(t, cand):
+            mc.log(t, "operator", f"mc received a context image of {cand.task_id} from {src}")
+        return True
+
+    def tick(self, mc: MissionControl, t: float) -> None:
+        for dec in mc.desk.poll(t):
+            verdict = "analyse" if dec.analyse else "skip"
+            mc.log(t, "operator", f"operator {dec.operator} on {dec.candidate.task_id}: {verdict} "
+                   f"(truth: {'science rock' if dec.truth else 'not of interest'})")
+            if dec.analyse:
+                c = dec.candidate
+                mc.create_task("rock_analysis", c.position, {"size": c.size, "candidate": c.task_id},
+                               mc.analysis_duration_s)
+
+
+register_mc_source("ground_grid", GroundGrid)
+register_mc_source("operator_review", OperatorReview)

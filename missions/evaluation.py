@@ -1,0 +1,307 @@
+"""What a run is scored on: small named evaluation terms, each one function.
+
+Like a reward made of named terms, the summary is a dict of sections, each computed by one
+registered term from a :class:`RunRecord` — what the mission gathered from the simulator's
+side of the robots, the agents' reports, mission control, the network and the invariant
+checker. A scenario's ``mission.evaluation`` names the terms it wants; a new one is a
+function and one :func:`register_term` line.
+
+Terms that ship: ``coverage``, ``robots``, ``tasks``, ``science``, ``comms``,
+``reliability``.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+
+from autonomy.mapping import GridSpec
+from autonomy.mapshare import coverage_fraction
+from autonomy.science import DepositMapper
+from autonomy.tasks import Stage, Task
+from missions.ledger import AgentLedger
+from missions.metrics import iou, polygon_area, sweep_bound_s, time_to_fraction
+from missions.robot_sim import RobotSim
+
+#: Ground-analysis progress is reported at 35 min, the field team's time to map ESRIC.
+GRID_CHECKPOINT_S = 35 * 60.0
+
+
+class CoverageTracker:
+    """Coverage of the arena over time, who saw each cell first, explorer overlap.
+
+    Args:
+        spec: The map grid.
+        arena: The mission area polygon.
+    """
+
+    def __init__(self, spec: GridSpec, arena: np.ndarray) -> None:
+        self.spec = spec
+        self.arena = arena
+        self.arena_mask = spec.polygon_mask(arena)
+        self.first_seen = np.full(spec.shape, -1, np.int8)
+        self.curve: list[tuple[float, float]] = [(0.0, 0.0)]
+        #: Explorer overlap when coverage first reached 99 % (None until then).
+        self.overlap_at_t99: float | None = None
+
+    def update(self, t: float, masks: list[np.ndarray], explorers: list[bool]) -> float:
+        """Fold in every robot's observed cells (team order); returns the coverage."""
+        for i, obs in enumerate(masks):
+            new = obs & (self.first_seen < 0)
+            self.first_seen[new] = i
+        cov = coverage_fraction(masks, self.arena, self.spec)
+        self.curve.append((round(t, 2), round(float(cov), 5)))
+        if self.overlap_at_t99 is None and cov >= 0.99:
+            self.overlap_at_t99 = self.overlap(masks, explorers)
+        return cov
+
+    def overlap(self, masks: list[np.ndarray], explorers: list[bool]) -> float | None:
+        """Share of the arena the explorers observed that more than one of them observed.
+
+        The paper credits look-ahead and communicated utilities for robots exploring separate
+        areas; this is the figure that shows whether they do (0: no cell seen twice).
+        """
+        seen = [m & self.arena_mask for m, e in zip(masks, explorers, strict=True) if e]
+        if len(seen) < 2:
+            return None
+        count = np.sum(seen, axis=0)
+        union = int((count >= 1).sum())
+        return round(float((count >= 2).sum()) / union, 4) if union else None
+
+
+@dataclass
+class RunRecord:
+    """Everything the evaluation terms read, gathered by the mission at the end of a run."""
+
+    t_end: float
+    mapping_range: float
+    arena: np.ndarray
+    sims: list[RobotSim]
+    ledgers: dict[str, AgentLedger]
+    coverage: CoverageTracker
+    mc: Any  # missions.control.MissionControl
+    checker: Any  # missions.invariants.InvariantChecker
+    net: Any  # autonomy.network.SimNetwork
+    world: Any
+    science: tuple[tuple[float, float], float, float]
+    titanium_threshold: float
+    blackouts: list[tuple[float, float]]
+    intruders: list = field(default_factory=list)
+    quiesce_s: float | None = None
+
+    @cached_property
+    def reliability(self) -> dict:
+        """The invariant checker's report plus the end-of-run figures (computed once)."""
+        rel = self.checker.report(self.t_end)
+        bad_ids = {i.node_id for i in self.intruders}
+        rel["final_heal_s"] = round(self.t_end, 2)
+        rel["converged_after_final_heal_s"] = self.quiesce_s
+        rel["intruder_sent"] = sum(sum(i.sent.values()) for i in self.intruders)
+        rel["intruder_accepted"] = sum(
+            1 for tk in self.task_union.values() if tk.creator in bad_ids or tk.owner in bad_ids)
+        return rel
+
+    @cached_property
+    def task_union(self) -> dict[str, Task]:
+        """Every task id any live replica holds, in its newest state."""
+        union: dict[str, Task] = {}
+        reps = [self.ledgers[s.name].tasks for s in self.sims if s.alive] + [tuple(self.mc.db.tasks)]
+        for rep in reps:
+            for tk in rep:
+                cur = union.get(tk.id)
+                if cur is None or tk.version > cur.version:
+                    union[tk.id] = tk
+        return union
+
+    def explorer_flags(self) -> list[bool]:
+        """Which robots explore (team order)."""
+        return [self.ledgers[s.name].explorer for s in self.sims]
+
+    def masks(self) -> list[np.ndarray]:
+        """Every robot's observed cells (team order)."""
+        return [self.ledgers[s.name].observed for s in self.sims]
+
+    def deposit(self) -> DepositMapper | None:
+        """The team's deposit outline from every ground sample the robots reported."""
+        samples = [g for s in self.sims for g in self.ledgers[s.name].ground_samples]
+        if not any(s.caps.arm for s in self.sims):
+            return None
+        return deposit_from_samples(self.science, samples)
+
+
+def deposit_from_samples(science: tuple[tuple[float, float], float, float],
+                         samples: list[tuple[float, float, float]]) -> DepositMapper:
+    """A deposit mapper holding ``samples`` (x, y, TiO2) in the order they were taken."""
+    origin, spacing, threshold = science
+    dep = DepositMapper(origin, spacing, threshold)
+    for x, y, v in samples:
+        dep.add_sample((x, y), v, inside=None)
+    return dep
+
+
+Term = Callable[[RunRecord], dict]
+_TERMS: dict[str, Term] = {}
+
+
+def register_term(name: str, fn: Term) -> None:
+    """Register an evaluation term: ``fn(record) -> dict`` becomes ``summary[name]``."""
+    _TERMS[name] = fn
+
+
+def term_names() -> list[str]:
+    """Registered evaluation terms."""
+    return list(_TERMS)
+
+
+def evaluate(record: RunRecord, names: list[str]) -> dict[str, dict]:
+    """The named terms' sections, in order.
+
+    Raises:
+        KeyError: An unknown term; the message lists what exists.
+    """
+    out = {}
+    for n in names:
+        fn = _TERMS.get(n)
+        if fn is None:
+            raise KeyError(f"unknown evaluation term {n!r}; expected one of: {', '.join(term_names())}")
+        out[n] = fn(record)
+    return out
+
+
+# ---------------------------------------------------------------------- the terms
+
+
+def coverage_term(rec: RunRecord) -> dict:
+    """Coverage over time, t90/95/99, the sweep bound and the explorers' overlap."""
+    cov = rec.coverage
+    curve = cov.curve
+    area = polygon_area(rec.arena)
+    explorers = [s for s, e in zip(rec.sims, rec.explorer_flags(), strict=True) if e]
+    bound = sweep_bound_s(area, [rec.mapping_range] * len(explorers),
+                          [s.caps.top_speed for s in explorers])
+    t99 = time_to_fraction(curve, 0.99)
+    return {
+        "area_m2": round(area, 1),
+        "final": curve[-1][1],
+        "curve": curve,
+        "t90_s": time_to_fraction(curve, 0.90),
+        "t95_s": time_to_fraction(curve, 0.95),
+        "t99_s": t99,
+        "sweep_bound_s": round(bound, 1),
+        "t99_over_sweep_bound": round(t99 / bound, 2) if t99 else None,
+        "mapping_range_m": rec.mapping_range,
+        # At 99 % coverage (at the end if never reached): seen by ≥ 2 explorers.
+        "explorer_overlap": (cov.overlap_at_t99 if cov.overlap_at_t99 is not None
+                             else cov.overlap(rec.masks(), rec.explorer_flags())),
+    }
+
+
+def robots_term(rec: RunRecord) -> dict:
+    """Per robot: distance, area share, tasks done, battery, health, falls."""
+    cov = rec.coverage
+    arena_cells = max(int(cov.arena_mask.sum()), 1)
+    robots = {}
+    for i, s in enumerate(rec.sims):
+        led = rec.ledgers[s.name]
+        robots[s.name] = {
+            "kind": s.kind,
+            "distance_m": round(s.distance, 2),
+            "area_share": round(float(((cov.first_seen == i) & cov.arena_mask).sum()) / arena_cells, 4),
+            "tasks_done": dict(Counter(kind for _t, _id, kind in led.completed)),
+            "battery_min": round(s.battery_min, 4),
+            "battery_end": round(s.battery.charge, 4),
+            "health_end": round(s.health.health, 3),
+            "falls": s.falls,
+            "alive": s.alive,
+            "map_bytes_sent": led.map_bytes_sent,
+        }
+    return robots
+
+
+def tasks_term(rec: RunRecord) -> dict:
+    """Tasks by kind: created, done, open, closed as pointless; duplicated work; lost."""
+    union = rec.task_union.values()
+    rel = rec.reliability
+    return {
+        "created": dict(Counter(tk.kind for tk in union)),
+        "done": dict(Counter(tk.kind for tk in union if tk.stage == Stage.DONE)),
+        "open": dict(Counter(tk.kind for tk in union if tk.stage == Stage.LIVE)),
+        "closed_pointless": dict(Counter(tk.kind for tk in union if tk.stage == Stage.CANCELLED)),
+        "duplicated_work_s": rel["duplicated_work_s"],
+        "lost": rel["lost"],
+    }
+
+
+def science_term(rec: RunRecord) -> dict:
+    """Ground samples, the grid's progress at 35 min, the deposit's IoU, rocks."""
+    arm = [s for s in rec.sims if s.caps.arm]
+    ground = [g for s in arm for g in rec.ledgers[s.name].ground_samples]
+    mc = rec.mc
+    grid_ids = {tk.id for tk in mc.db.tasks if tk.kind == "ground_analysis" and tk.params.get("grid")}
+    grid_done_35 = sum(1 for s in arm for t, tid, kind in rec.ledgers[s.name].completed
+                       if kind == "ground_analysis" and tid in grid_ids and t <= GRID_CHECKPOINT_S)
+    dep = rec.deposit()
+    deposit_iou = None
+    tio2 = rec.world.fields.get("TiO2")
+    if tio2 is not None and dep is not None:
+        spec = rec.coverage.spec
+        gx, gy = spec.centers()
+        xy = np.column_stack([gx.ravel(), gy.ravel()])
+        inside = rec.coverage.arena_mask.ravel()
+        truth = np.asarray(tio2.value_at(xy[:, 0], xy[:, 1])) >= rec.titanium_threshold
+        est = dep.outline(xy)
+        deposit_iou = round(iou(est[inside], truth[inside]), 3) if truth[inside].any() else None
+    rock_tasks = [tk for tk in mc.db.tasks if tk.kind == "rock_candidate"]
+    found = {tk.id for s in rec.sims for tk in rec.ledgers[s.name].tasks if tk.kind == "rock_candidate"}
+    decisions = mc.desk.decisions
+    analysed = [r for s in arm for r in rec.ledgers[s.name].analysed_rocks]
+    n_grid = len(mc.grid_points)
+    return {
+        "ground_samples": len(ground),
+        "ground_grid_points": n_grid,
+        "ground_grid_fraction_at_35min": round(grid_done_35 / n_grid, 3) if n_grid else None,
+        "titanium_positive_samples": dep.positives if dep is not None else 0,
+        "deposit_iou": deposit_iou,
+        "rocks_found": len(found) or len(rock_tasks),
+        "rocks_reviewed": len(decisions),
+        "rocks_confirmed": sum(1 for dd in decisions if dd.analyse),
+        "rocks_truly_science": sum(1 for dd in decisions if dd.truth),
+        "rocks_analysed": len(analysed),
+        "science_rocks_in_world": sum(1 for rk in rec.world.rocks if rk.science),
+    }
+
+
+def comms_term(rec: RunRecord) -> dict:
+    """Messages, bytes, drops, duplicates, blackout time, rejected frames."""
+    stats = rec.net.stats()
+    rejected = sum(sum(rec.ledgers[s.name].rejected.values()) for s in rec.sims) + sum(
+        rec.mc.decode_errors.values())
+    t_end = rec.t_end
+    blackout_s = sum(max(0.0, min(e, t_end) - s) for s, e in rec.blackouts if s < t_end)
+    return {
+        "messages": stats.get("sent", 0),
+        "delivered": stats.get("delivered", 0),
+        "bytes": stats.get("bytes_sent", 0),
+        "dropped": stats.get("lost", 0) + stats.get("unavailable", 0) + stats.get("overflow", 0),
+        "duplicated": stats.get("duplicated", 0),
+        "blackout_s": round(blackout_s, 1),
+        "rejected_messages": rejected,
+    }
+
+
+def reliability_term(rec: RunRecord) -> dict:
+    """The invariant checker: lost, unexpected, regressed, double-owned; takeover; convergence."""
+    return rec.reliability
+
+
+register_term("coverage", coverage_term)
+register_term("robots", robots_term)
+register_term("tasks", tasks_term)
+register_term("science", science_term)
+register_term("comms", comms_term)
+register_term("reliability", reliability_term)

@@ -1,0 +1,336 @@
+"""The simulator's side of one robot: its sensors, its body's state, its hardware.
+
+A :class:`RobotSim` is what the robot's autonomy cannot see inside: the lidar and the body
+cameras (with still-gating), the observation it is handed (:class:`~autonomy.messages.Observation`),
+how its commands reach the locomotion controller, the arm and the instruments, its battery
+and health estimator, falls and distance walked, and the body faults (death, actuator
+damage, battery drop, lidar dropout and noise). It talks to the autonomy only through the
+port's messages.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import mujoco
+import numpy as np
+
+from autonomy.health import HealthEstimator
+from autonomy.messages import (
+    ArmPose,
+    Command,
+    GroundSample,
+    ImageRequest,
+    ImageResult,
+    Observation,
+    Result,
+    RockComposition,
+)
+from robots.base import Capabilities
+from sim.battery import Battery
+from sim.camera import ContextCamera, encode_image
+from sim.faults import weaken_actuators
+from sim.instruments import Instruments
+from sim.lidar import KIND_DYNAMIC, Lidar, LidarPattern, LidarScan, Sphere, pose_from_mount
+from sim.scene import Scene
+from worlds.terrain import World
+
+#: Near-field depth sensing (Spot's and ANYmal's front and side body stereo cameras, the
+#: Husky's bumper camera): 8 rows looking 25°–65° down, 3 m range, 5° apart over the front
+#: 240° — the ground behind is what the robot just walked over (a full turn cost a third
+#: more rays for no decision).
+NEAR_FIELD = LidarPattern(channels=8, vfov=(math.radians(-65.0), math.radians(-25.0)),
+                          h_samples=48, hfov=math.radians(240.0), max_range=3.0, min_range=0.3,
+                          rate_hz=2.0, range_noise=0.005, dropout=0.01)
+
+#: A sensor that moved less than this since its last scan (and turned less than
+#: ``STILL_TURN``), with no other robot within its range, would see the same static scene
+#: again: the scan is skipped, as mapping front ends gate their input on travel. A Husky
+#: grinding a rock, or an explorer idle once the arena is mapped, stands for minutes.
+STILL_MOVE_M = 0.03
+#: Largest change of any entry of the sensor's rotation matrix (≈ 1°) that counts as still.
+STILL_TURN = 0.015
+#: A still sensor scans again after this long anyway (s).
+STILL_MAX_AGE_S = 10.0
+#: Other robots as the lidar sees them: a sphere of this radius round each base (m).
+ROBOT_SPHERE_M = 0.45
+#: The context image looks at the target's ground point raised this much (m): the rock and
+#: its surroundings fill the frame.
+IMAGE_AIM_ABOVE_GROUND_M = 0.2
+#: Within this of the base a robot that asks to charge is docked (m).
+DOCK_RADIUS_M = 2.5
+
+
+@dataclass
+class SensingCounts:
+    """Scans taken and skipped (still sensor, nobody in range), over all robots."""
+
+    taken: int = 0
+    skipped: int = 0
+
+
+class SharedCamera:
+    """One offscreen renderer for the whole scene, made on first use (headless OpenGL)."""
+
+    def __init__(self, scene: Scene, on_unavailable) -> None:
+        self.scene = scene
+        self.camera: ContextCamera | None = None
+        self._on_unavailable = on_unavailable
+
+    def render(self, eye: np.ndarray, target: np.ndarray) -> bytes:
+        """PNG bytes of the view from ``eye`` toward ``target`` (empty without OpenGL)."""
+        if self.camera is None:
+            self.camera = ContextCamera(self.scene.model)
+            if not self.camera.available:
+                self._on_unavailable(f"no context images: {self.camera.reason}")
+        img = self.camera.capture(self.scene.data, eye, target)
+        return encode_image(img) if img is not None else b""
+
+    def close(self) -> None:
+        """Release the renderer."""
+        if self.camera is not None:
+            self.camera.close()
+
+
+class RobotSim:
+    """The sim side of one robot.
+
+    Args:
+        name: The robot's name (scene prefix and network id).
+        kind: Its registered kind.
+        scene: The compiled scene.
+        world: The world (terrain, rocks) the sensors see.
+        lidar: Its mapping lidar pattern.
+        battery_start: Initial charge fraction.
+        rng: This robot's sensor noise stream (one per robot: adding a robot changes no
+            other robot's noise).
+        instruments: The instruments' ground truth (shared).
+        camera: The scene's renderer (shared).
+        mapping_range: Hits beyond this from their scan's origin are not handed over (m).
+        base: The base station (x, y), where robots dock.
+    """
+
+    def __init__(self, name: str, kind: str, scene: Scene, world: World, lidar: LidarPattern,
+                 battery_start: float, rng: np.random.Generator, instruments: Instruments,
+                 camera: SharedCamera, mapping_range: float, base: tuple[float, float],
+                 counts: SensingCounts) -> None:
+        self.name, self.kind = name, kind
+        self.scene, self.world = scene, world
+        self.handle = scene.robot(name)
+        self.caps: Capabilities = self.handle.capabilities
+        self.pattern = lidar
+        self.lidar = Lidar(world, lidar)
+        self.near: Lidar | None = Lidar(world, NEAR_FIELD, step=0.1)
+        self.rng = rng
+        self.instruments = instruments
+        self.camera = camera
+        self.mapping_range = mapping_range
+        self.base = base
+        self.counts = counts
+        self.battery = Battery(self.caps, battery_start)
+        self.health = HealthEstimator()
+        m = scene.model
+        self.actuators = np.array([a for a in range(m.nu) if (mujoco.mj_id2name(
+            m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or "").startswith(self.handle.prefix)], int)
+        self.pending_scans: list[tuple[np.ndarray, np.ndarray]] = []
+        self.movers: np.ndarray | None = None
+        self.results: dict[int, Result] = {}
+        self.arm_cmd: ArmPose | None = None
+        self.charging = False
+        self.cmd_speed = 0.0
+        self.alive = True
+        self.falls = 0
+        self.was_fallen = False
+        self.distance = 0.0
+        self.last_xy: np.ndarray | None = None
+        self.lidar_mode: str | None = None
+        self.battery_min = 1.0
+        self.last_scan: LidarScan | None = None
+        self._scan_pose: dict[str, tuple[float, np.ndarray, np.ndarray, Lidar]] = {}
+
+    # ------------------------------------------------------------------ sensing
+
+    def _scan(self, sensor: Lidar, t: float, which: str, others: list[Sphere]) -> LidarScan | None:
+        """One scan of ``sensor`` from the lidar mount; other robots are in the scene.
+
+        Returns None (and scans nothing) when the sensor is still and no other robot is
+        within its range: the scene it would see is the one it saw (``STILL_MOVE_M``).
+        """
+        d = self.scene.data
+        h = self.handle
+        rot = d.xmat[h.base_body].reshape(3, 3)
+        mount = self.caps.lidar
+        origin, srot = pose_from_mount(d.xpos[h.base_body], rot, mount.pos, mount.pitch)
+        last = self._scan_pose.get(which)
+        reach = sensor.pattern.max_range + 1.0
+        if (last is not None and last[3] is sensor and t - last[0] < STILL_MAX_AGE_S
+                and float(np.linalg.norm(origin - last[1])) < STILL_MOVE_M
+                and float(np.abs(srot - last[2]).max()) < STILL_TURN
+                and all(math.dist(o.center[:2], origin[:2]) > reach for o in others)):
+            self.counts.skipped += 1
+            self.movers = np.zeros((0, 2))  # nobody within range, so nobody to avoid
+            return None
+        self._scan_pose[which] = (t, origin.copy(), srot.copy(), sensor)
+        self.counts.taken += 1
+        scan = sensor.scan(origin, srot, self.rng, t, spheres=others)
+        # Other robots' returns stay out of the map: a real stack tracks and filters them.
+        # Scans queue up until the robot's next mapping cycle (each keeps its own origin, as
+        # the mapping range is measured from where the scan was taken).
+        self.pending_scans.append((scan.points_except(KIND_DYNAMIC), scan.origin))
+        # Other robots as the latest scan saw them (local avoidance; the map leaves them out).
+        movers = scan.hit & (scan.kind == KIND_DYNAMIC)
+        self.movers = (scan.origin + scan.directions[movers] * scan.ranges[movers, None])[:, :2]
+        return scan
+
+    def sense(self, t: float, others: list[Sphere]) -> None:
+        """The mapping lidar's scan (none while dead or during a lidar dropout)."""
+        if not self.alive or self.lidar_mode == "lidar_dropout":
+            return
+        scan = self._scan(self.lidar, t, "lidar", others)
+        if scan is not None:
+            self.last_scan = scan
+
+    def sense_near(self, t: float, others: list[Sphere]) -> None:
+        """The body's depth cameras: the ground right around the feet, where the spinning
+        lidar is blind (its lowest beam reaches the ground ~2 m out), at their own rate."""
+        if not self.alive or self.near is None or self.lidar_mode is not None:
+            return
+        self._scan(self.near, t, "near", others)
+
+    def sphere(self) -> Sphere:
+        """The robot as other robots' sensors see it."""
+        return Sphere(tuple(self.scene.data.xpos[self.handle.base_body]), ROBOT_SPHERE_M)
+
+    # ------------------------------------------------------------------ the port
+
+    def observation(self, t: float, scans: bool) -> Observation:
+        """What the robot's sensors tell its autonomy now.
+
+        Args:
+            t: Sim time.
+            scans: Hand over the scans queued since the last mapping cycle (the mapping
+                half); otherwise the instrument results since the last decision.
+        """
+        d = self.scene.data
+        h = self.handle
+        pos = d.xpos[h.base_body]
+        v = h.body_velocity(d)
+        pts, origin = None, None
+        if scans and self.pending_scans:
+            # Points beyond the mapping range of their own scan's origin are dropped here, so
+            # scans taken from different places can be inserted as one batch.
+            keep = [p[np.sum((p - o) ** 2, axis=1) <= self.mapping_range**2]
+                    for p, o in self.pending_scans]
+            pts = np.concatenate(keep) if keep else None
+            origin = self.pending_scans[-1][1]
+            self.pending_scans = []
+        arm_ok = True
+        arm = getattr(h.controller, "arm", None)
+        if arm is not None and self.arm_cmd is not None:
+            arm_ok = arm.stowed if self.arm_cmd.pose == "stowed" else arm.reached
+        results = {}
+        if not scans:
+            results, self.results = self.results, {}
+        return Observation(t, float(pos[0]), float(pos[1]), h.yaw(d), float(math.hypot(v[0], v[1])),
+                           self.battery.charge, self.health.health, pts, origin, arm_ok, results,
+                           self.movers)
+
+    def apply(self, cmd: Command) -> None:
+        """Hand a command to the body: the velocity goal, the arm, the instruments."""
+        h = self.handle
+        h.controller.set_goal(cmd.vx, cmd.vy, cmd.wz)
+        self.cmd_speed = math.hypot(cmd.vx, cmd.vy)
+        self.charging = cmd.charging
+        arm = getattr(h.controller, "arm", None)
+        if arm is not None and cmd.arm is not None and cmd.arm != self.arm_cmd:
+            point = cmd.arm.point
+            arm.move_named(cmd.arm.pose, None if point is None else self._surface_point(point[0], point[1]))
+            self.arm_cmd = cmd.arm
+        for req in cmd.requests:
+            if isinstance(req, ImageRequest):
+                self.results[req.id] = ImageResult(req.id, self._capture(req.target))
+            elif req.instrument == "xrf_rock":
+                self.results[req.id] = RockComposition(req.id, self.instruments.xrf_rock(req.target[:2]))
+            elif req.instrument == "xrf_ground":
+                self.results[req.id] = GroundSample(req.id, float(self.instruments.xrf_ground(req.target[:2])))
+
+    def _surface_point(self, x: float, y: float) -> tuple[float, float, float]:
+        """The surface under (x, y): a rock's top if one is there, else the ground."""
+        z = self.world.ground_height(x, y)
+        i = self.instruments.nearest_rock((x, y), within=0.0)
+        if i is not None:
+            rock = self.world.rocks[i]
+            dx, dy = x - rock.center[0], y - rock.center[1]
+            rr2 = rock.radius**2 - dx * dx - dy * dy
+            if rr2 > 0:
+                z = max(z, rock.center[2] + math.sqrt(rr2))
+        return (x, y, z)
+
+    def _capture(self, target) -> bytes:
+        """The context image's frame: from the camera mount toward the target's ground
+        point raised ``IMAGE_AIM_ABOVE_GROUND_M`` (the only place it is defined)."""
+        d = self.scene.data
+        h = self.handle
+        eye, _ = pose_from_mount(d.xpos[h.base_body], d.xmat[h.base_body].reshape(3, 3), self.caps.camera.pos)
+        tz = self.world.ground_height(target[0], target[1]) + IMAGE_AIM_ABOVE_GROUND_M
+        return self.camera.render(eye, np.array([target[0], target[1], tz]))
+
+    # ------------------------------------------------------------------ body state
+
+    def position(self) -> tuple[float, float]:
+        """The base's true (x, y)."""
+        p = self.scene.data.xpos[self.handle.base_body]
+        return (float(p[0]), float(p[1]))
+
+    def bookkeep(self, t: float, dt: float) -> str | None:
+        """Distance, falls, health, battery over the last ``dt``; a fall's log line, or None."""
+        d, m = self.scene.data, self.scene.model
+        h = self.handle
+        xy = d.xpos[h.base_body, :2].copy()
+        if self.last_xy is not None:
+            self.distance += float(np.linalg.norm(xy - self.last_xy))
+        self.last_xy = xy
+        fallen = bool(h.controller.fallen)
+        fell = None
+        if fallen and not self.was_fallen:
+            self.falls += 1
+            fell = f"{self.name} fell at ({xy[0]:.1f}, {xy[1]:.1f})"
+        self.was_fallen = fallen
+        if not self.alive:
+            return fell
+        v = h.body_velocity(d)
+        speed = float(math.hypot(v[0], v[1]))
+        fr = m.actuator_forcerange[self.actuators]
+        lim = np.maximum(np.abs(fr).max(axis=1), 1e-6)
+        effort = float(np.mean(np.abs(d.actuator_force[self.actuators]) / lim))
+        self.health.update(dt, self.cmd_speed, speed, effort, fallen)
+        near_base = math.dist(xy, self.base) < DOCK_RADIUS_M
+        if self.charging and near_base:
+            self.battery.recharge(dt)
+        else:
+            self.battery.drain(dt, speed, effort)
+        self.battery_min = min(self.battery_min, self.battery.charge)
+        return fell
+
+    # ------------------------------------------------------------------ body faults
+
+    def kill(self) -> None:
+        """The robot is lost: it stops where it is."""
+        self.alive = False
+        self.handle.controller.set_goal(0.0, 0.0, 0.0)
+
+    def damage(self, severity: float) -> list[int]:
+        """Weaken the actuators its kind declares for damage (``Capabilities.damage_actuators``)."""
+        ids: list[int] = []
+        for part in self.caps.damage_actuators:
+            ids += weaken_actuators(self.scene.model, self.handle.prefix, part, severity)
+        return ids
+
+    def set_lidar_mode(self, mode: str | None) -> None:
+        """``lidar_dropout``, ``lidar_noise`` or None (healthy): a new lidar of that kind."""
+        self.lidar_mode = mode
+        pattern = self.pattern
+        if mode == "lidar_noise":
+            pattern = replace(pattern, range_noise=pattern.range_noise * 30 + 0.05)
+        self.lidar = Lidar(self.world, pattern)
