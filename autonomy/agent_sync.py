@@ -344,6 +344,10 @@ class TaskNode:
             old = self.bids.get(msg.sender)
             if old is None or stamp >= old[0]:
                 self.bids[msg.sender] = (stamp, bids)
+        else:
+            # Agent-port frames travel between a robot's body and its autonomy, never
+            # between task nodes: one here is misrouted or hostile, counted and dropped.
+            self.decode_errors["port"] += 1
 
     # ------------------------------------------------------------------ conflicts/leases
     def _utility_now(self, t: Task) -> float:

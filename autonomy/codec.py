@@ -54,6 +54,7 @@ class MsgType(IntEnum):
     SUMMARY = 3  # id → state hash for some buckets: "send me what differs"
     BIDS = 4  # the sender's current plan utilities (paper Alg. 1 "Communicate(u_n)")
     APP = 5  # application payload on a named channel (map tiles, context images, results)
+    PORT = 6  # an agent-port message (autonomy.messages: Observation, Command, AgentReport)
 
 
 class Priority(IntEnum):
@@ -103,7 +104,8 @@ class Message:
         counter: The sender's message counter.
         payload: Type-dependent: DELTA → list[Task]; DIGEST → (count, np.ndarray of
             bucket hashes); SUMMARY → (list of buckets, dict id → hash); BIDS →
-            (timestamp, dict task id → utility).
+            (timestamp, dict task id → utility); APP → (channel, bytes); PORT → the
+            agent-port message (an ``autonomy.messages`` object).
         size: Size of the frame in bytes.
     """
 
@@ -252,6 +254,13 @@ class Codec:
             raise ValueError(f"channel name must be 1..255 bytes, got {channel!r}")
         return self._frame(MsgType.APP, bytes([len(ch)]) + ch + bytes(payload))
 
+    def encode_port(self, message: Any) -> bytes:
+        """Frame an agent-port message (:mod:`autonomy.messages`), signed like any frame:
+        how an observation, a command or a report crosses a process boundary."""
+        from autonomy.messages import to_wire
+
+        return self._frame(MsgType.PORT, to_wire(message))
+
     # ------------------------------------------------------------------ decode
     def decode(self, data: bytes) -> Message:
         """Parse and check a frame.
@@ -314,6 +323,13 @@ class Codec:
 
     @staticmethod
     def _body(mt: MsgType, body: bytes) -> Any:
+        if mt == MsgType.PORT:
+            from autonomy.messages import WireError, from_wire
+
+            try:
+                return from_wire(body)
+            except (WireError, RecursionError) as e:
+                raise DecodeError("body", f"port: {e}") from None
         if mt == MsgType.APP:
             if not body or len(body) < 1 + body[0] or body[0] == 0:
                 raise DecodeError("body", "app channel")

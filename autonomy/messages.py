@@ -383,7 +383,12 @@ def from_wire(data: bytes) -> Any:
             return {_hashable(dec(k)): dec(x) for k, x in v["__d"]}
         raise WireError("untagged mapping in a port message")
 
-    return dec(head)
+    try:
+        return dec(head)
+    except WireError:
+        raise
+    except (KeyError, ValueError, TypeError, IndexError, AttributeError) as exc:
+        raise WireError(f"malformed port message: {exc!r}") from None
 
 
 def _hashable(k: Any) -> Any:

@@ -150,6 +150,8 @@ def add_subcommands(sub) -> None:
     e.set_defaults(fn=cmd_explore)
 
     m = sub.add_parser("missions", help="list the missions that ship")
+    m.add_argument("--parts", action="store_true",
+                   help="list the registered parts a scenario can name instead")
     m.set_defaults(fn=cmd_missions)
 
 
@@ -381,8 +383,41 @@ def cmd_explore(args: argparse.Namespace) -> int:
     return 0
 
 
+def registered_parts() -> dict[str, list[str]]:
+    """Every registry a scenario's names are checked against, with what it holds."""
+    from autonomy.baselines import planner_names
+    from autonomy.behaviours import behaviour_names
+    from autonomy.task_sources import task_source_names
+    from autonomy.tasks import kind_names
+    from missions.control import mc_source_names
+    from missions.evaluation import term_names
+    from missions.recording import panel_names
+    from robots.registry import names as robot_names
+    from sim.faults import fault_names
+    from worlds.generators import world_names
+
+    return {
+        "robots (team[i].kind)": robot_names(),
+        "worlds (world.generator)": world_names(),
+        "planners (planner.name)": planner_names(),
+        "task kinds (team[i].type_values, mission.behaviours keys)": kind_names(),
+        "behaviours (mission.behaviours values)": behaviour_names(),
+        "task sources at mission control (mission.task_sources)": mc_source_names(),
+        "task sources on the robots (mission.task_sources)": task_source_names(),
+        "evaluation terms (mission.evaluation)": term_names(),
+        "recording panels (mission.recording)": panel_names(),
+        "fault kinds (faults[i].kind)": fault_names(),
+    }
+
+
 def cmd_missions(args: argparse.Namespace) -> int:
     from missions.scenario import available, load_scenario
+
+    if args.parts:
+        for what, names in registered_parts().items():
+            print(f"{what}:\n  {', '.join(names)}")
+        sys.stdout.flush()
+        return 0
 
     for name, path in available().items():
         s = load_scenario(name)

@@ -23,15 +23,13 @@ from typing import Protocol
 import numpy as np
 
 from autonomy.agent_sync import NodeConfig, RobotState, TaskNode
+from autonomy.behaviours import IMAGE_CHANNEL, RESULT_CHANNEL
 from autonomy.codec import Keyring
 from autonomy.network import MC, Transport
 from autonomy.utility import RobotProfile
 from missions.metrics import points_in_polygon
 from missions.operators import Candidate, OperatorDesk, ground_grid
 
-#: Application channels the robots send on (their behaviours name them).
-IMAGE_CHANNEL = "image"
-RESULT_CHANNEL = "result"
 #: Mission control's link is narrow and delayed: it digests each robot no more often.
 MC_SYNC_PERIOD_S = 15.0
 

@@ -339,6 +339,18 @@ def _panel(name: str) -> str:
     return name
 
 
+def _robot_sources() -> list[str]:
+    from autonomy.task_sources import DEFAULT_TASK_SOURCES
+
+    return list(DEFAULT_TASK_SOURCES)
+
+
+def _behaviours() -> dict[str, str]:
+    from autonomy.behaviours import DEFAULT_BEHAVIOURS
+
+    return dict(DEFAULT_BEHAVIOURS)
+
+
 TaskSourceName = Annotated[str, AfterValidator(_task_source)]
 BehaviourName = Annotated[str, AfterValidator(_behaviour)]
 TaskKindName = Annotated[str, AfterValidator(_task_kind)]
@@ -361,11 +373,8 @@ class MissionSpec(_Strict):
     """
 
     task_sources: list[TaskSourceName] = Field(default_factory=lambda: [
-        "ground_grid", "operator_review", "frontiers", "rock_candidates", "dense_ground_samples"])
-    behaviours: dict[TaskKindName, BehaviourName] = Field(default_factory=lambda: {
-        "exploration": "explore", "rock_candidate": "context_image",
-        "rock_analysis": "rock_analysis", "ground_analysis": "ground_analysis",
-        "recharge": "recharge"})
+        "ground_grid", "operator_review", *_robot_sources()])
+    behaviours: dict[TaskKindName, BehaviourName] = Field(default_factory=lambda: _behaviours())
     evaluation: list[TermName] = Field(default_factory=lambda: [
         "coverage", "robots", "tasks", "science", "comms", "reliability"])
     recording: list[PanelName] = Field(default_factory=lambda: [

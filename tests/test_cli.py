@@ -276,3 +276,20 @@ def test_drive_help_lists_the_registries(capsys) -> None:
         main(["drive", "--help"])
     out = " ".join(capsys.readouterr().out.split())
     assert ", ".join(names()) in out and ", ".join(world_names()) in out
+
+
+def test_missions_parts_lists_every_registry_and_what_it_holds(capsys) -> None:
+    from autonomy.behaviours import register_behaviour, unregister_behaviour
+    from autonomy.behaviours.visit import Visit
+
+    register_behaviour("survey_stop", Visit)
+    try:
+        assert main(["missions", "--parts"]) == 0
+    finally:
+        unregister_behaviour("survey_stop")
+    out = capsys.readouterr().out
+    for part in ("robots", "worlds", "planners", "task kinds", "behaviours", "task sources",
+                 "evaluation terms", "recording panels", "fault kinds"):
+        assert f"\n{part} " in f"\n{out}"
+    # Run-time registrations show up, the shipped parts are there.
+    assert "survey_stop" in out and "context_image" in out and "ground_grid" in out

@@ -76,3 +76,17 @@ security:
     anymal: 616e796d616c2d6b65792d30303032
     husky: 6875736b792d6b65792d30303033
   intruders: 0
+# The mission's parts, each a registered name (fieldsim missions --parts lists them):
+mission:
+  # Where tasks come from: mission control's rough ground grid and the operators' review
+  # of context images; each robot's frontiers, rock candidates and dense ground samples.
+  task_sources: [ground_grid, operator_review, frontiers, rock_candidates, dense_ground_samples]
+  # Task kind -> the behaviour that executes it (kinds without one: visit).
+  behaviours:
+    exploration: explore
+    rock_candidate: context_image
+    rock_analysis: rock_analysis
+    ground_analysis: ground_analysis
+    recharge: recharge
+  evaluation: [coverage, robots, tasks, science, comms, reliability]
+  recording: [robots, coverage, tasks, paths, lidar, utilities, maps, log]
