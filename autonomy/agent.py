@@ -48,10 +48,14 @@ from autonomy.mapping import GridMap, GridSpec, MapConfig
 from autonomy.mapshare import MapShare
 from autonomy.messages import (
     AgentReport,
+    Candidates,
+    Closeup,
     Command,
     Event,
     ImageRequest,
+    ImageResult,
     InstrumentRequest,
+    MapLayers,
     Observation,
     PlanStep,
     ReportRequest,
@@ -291,6 +295,8 @@ class RobotAgent:
         self.ground_samples: list[tuple[float, float, float]] = []
         self.analysed_rocks: list[tuple[str, dict]] = []
         self.last_log: list[tuple[str, float, float]] = []
+        self.closeups: list[Closeup] = []  # close-up images of rock analyses, for reports
+        self._closeups_seen = 0
         self.map_bytes_sent = 0
         self._exec: Execution | None = None
         self._next_merge = 0.0
@@ -455,6 +461,9 @@ class RobotAgent:
             self._event(obs.now, "start", f"{self.id} starts {task.kind} {task.id}")
         if self._exec is None:
             return Command()
+        if obs.results and self._exec.task.kind == "rock_analysis":
+            self.closeups += [Closeup(obs.now, self._exec.task.id, r.data) for r in obs.results.values()
+                              if isinstance(r, ImageResult) and r.data]
         return self._exec.step(obs)
 
     @property
@@ -554,6 +563,27 @@ class RobotAgent:
             observed = np.packbits(self.own.observed.ravel())
         if req.merged:
             merged = np.packbits(self.share.merged.observed.ravel())
+        layers = cands = None
+        if req.layers:
+            own = self.own
+            trav = np.zeros(own.spec.shape, np.uint8)
+            trav[own.observed] = 3
+            fin = np.isfinite(own.cost)
+            trav[fin] = np.where(own.cost[fin] >= 1.5, 2, 1)
+            layers = MapLayers(own.version, tuple(own.spec.origin), float(own.spec.resolution),
+                               own.elevation.astype(np.float32), trav)
+        if req.candidates and (ct := self.node.plan_candidates()) is not None:
+            tm = ct.terms
+            n = len(ct.task_ids)
+            cands = Candidates(self._now, ct.task_ids, ct.xy,
+                               *(np.broadcast_to(np.asarray(v, float), (n,)).copy()
+                                 for v in (tm.type, tm.path, tm.battery, tm.health, tm.total)),
+                               ct.bid)
+        closeups = ()
+        if req.closeups:
+            closeups = tuple(self.closeups[self._closeups_seen:])
+            self._closeups_seen = len(self.closeups)
+        terms = self.node.plan_terms()
         path = self.follower.path
         return AgentReport(
             robot=self.id,
@@ -566,7 +596,7 @@ class RobotAgent:
             ground_samples=ground,
             analysed_rocks=rocks,
             executing=self.executing_task_id,
-            plan=tuple(PlanStep(tid, u, o) for tid, u, o in self.last_log),
+            plan=tuple(PlanStep(tid, u, o, dict(terms.get(tid, {}))) for tid, u, o in self.last_log),
             path=None if path is None else np.array(path, dtype=np.float64),
             map_bytes_sent=self.map_bytes_sent,
             rejected=dict(self.node.decode_errors),
@@ -576,6 +606,9 @@ class RobotAgent:
             observed=observed,
             observed_shape=shape,
             merged_observed=merged,
+            layers=layers,
+            candidates=cands,
+            closeups=closeups,
         )
 
 

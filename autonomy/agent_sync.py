@@ -150,7 +150,9 @@ class TaskNode:
         self._authorized = authorized
         self.transport = transport
         self.cfg = config or NodeConfig()
-        self.db = TaskDB(robot_id, authorized)
+        creators = keyring.creators if keyring is not None else None
+        self.db = TaskDB(robot_id, authorized,
+                         creators.for_node(robot_id) if creators is not None else None)
         self.codec = Codec(robot_id, keyring)
         self.path = path or getattr(planner, "path", None) or EuclideanPathCost()
         self.consumption = ConsumptionEstimator(profile.battery_per_m)
@@ -212,6 +214,15 @@ class TaskNode:
     def plan_log(self) -> list[tuple[str, float, float]]:
         """(task id, utility, optimality) of the latest plan, for logging."""
         return [(s.task_id, s.utility, s.optimality) for s in self._plan.steps]
+
+    def plan_terms(self) -> dict[str, dict[str, float]]:
+        """Weighted utility terms of the latest plan's steps by task id, for logging."""
+        return {s.task_id: s.terms for s in self._plan.steps if s.terms}
+
+    def plan_candidates(self):
+        """The latest plan's depth-1 candidates and their terms
+        (:class:`~autonomy.planner.CandidateTerms`), or None; for logging."""
+        return self._plan.candidates
 
     def create_task(self, kind: str, pos: tuple[float, float],
                     params: dict | None = None, duration: float | None = None) -> Task:
@@ -318,7 +329,15 @@ class TaskNode:
                 if (cur is not None and cur.stage == Stage.LIVE and cur.owner
                         and cur.owner != me and cur.lease <= now):
                     stale.append(inc.id)
-            self._lost.extend(self.db.merge_many(msg.payload, owned=True))
+            forged = self.db.forged
+            self._lost.extend(self.db.merge_many(msg.payload, owned=True,
+                                                 signatures=msg.signatures))
+            if self.db.forged > forged:
+                # New tasks without their creator's valid signature: the frame was genuine
+                # (its sender's MAC held), the creations in it were not.
+                self.decode_errors["forged_creator"] += self.db.forged - forged
+                log.warning("%s: rejected %d task(s) from %s: forged_creator", self.robot_id,
+                            self.db.forged - forged, msg.sender)
             for tid in stale:
                 t = self.db.get(tid)
                 if t is not None and t.stage == Stage.LIVE and not t.owner:
@@ -334,7 +353,8 @@ class TaskNode:
             buckets, summary = msg.payload
             todo = self.db.tasks_differing(buckets, summary)
             for i in range(0, len(todo), self.cfg.delta_chunk):
-                self._send(msg.sender, self.codec.encode_delta(todo[i: i + self.cfg.delta_chunk]),
+                self._send(msg.sender, self.codec.encode_delta(todo[i: i + self.cfg.delta_chunk],
+                                                          self.db.signatures),
                            Priority.BULK)
         elif msg.type == MsgType.APP:
             channel, payload = msg.payload
@@ -551,7 +571,8 @@ class TaskNode:
         if dirty:
             prio = Priority.URGENT if len(dirty) <= 20 else Priority.BULK
             for i in range(0, len(dirty), self.cfg.delta_chunk):
-                frame = self.codec.encode_delta(dirty[i: i + self.cfg.delta_chunk])
+                frame = self.codec.encode_delta(dirty[i: i + self.cfg.delta_chunk],
+                                                self.db.signatures)
                 for p in peers:
                     self._send(p, frame, prio)
         if now >= self._next_sync:

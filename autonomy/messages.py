@@ -189,6 +189,62 @@ class PlanStep:
 
 
 @dataclass(frozen=True)
+class MapLayers:
+    """A robot's own elevation and traversability map (for a recording, on request).
+
+    Attributes:
+        version: The map's version (grows with every change; equal versions, same map).
+        origin: World (x, y) of cell (0, 0)'s corner.
+        resolution: Cell size (m).
+        elevation: (ny, nx) float32 elevation (m), NaN where unobserved; rows are y.
+        traversability: (ny, nx) uint8: 0 unobserved, 1 traversable, 2 traversable at a cost
+            (cost ≥ 1.5, slope, steps or roughness), 3 obstacle.
+    """
+
+    version: int
+    origin: tuple[float, float]
+    resolution: float
+    elevation: np.ndarray
+    traversability: np.ndarray
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """The candidate tasks of the robot's latest plan (paper Fig. 3), at depth 1.
+
+    Each array is per candidate. The terms are the weighted utility terms at the state the
+    robot planned from, with the straight-line path length (the bound the planner's filter
+    ranks by; the plan's own steps carry their exact terms in :class:`PlanStep`).
+
+    Attributes:
+        time: Sim time of the plan.
+        task_ids: The candidates.
+        xy: (N, 2) positions.
+        type, path, battery, health, total: Weighted terms and their sum.
+        bid: The best bid of another robot on each (−inf: none), what Eq. 2 subtracts.
+    """
+
+    time: float
+    task_ids: tuple[str, ...]
+    xy: np.ndarray
+    type: np.ndarray
+    path: np.ndarray
+    battery: np.ndarray
+    health: np.ndarray
+    total: np.ndarray
+    bid: np.ndarray
+
+
+@dataclass(frozen=True)
+class Closeup:
+    """A close-up image the robot took during a task (a rock analysis's Capture step)."""
+
+    time: float
+    task_id: str
+    data: bytes
+
+
+@dataclass(frozen=True)
 class ReportRequest:
     """Which optional parts an :class:`AgentReport` carries.
 
@@ -197,12 +253,18 @@ class ReportRequest:
         task_ids: The current state of just these tasks (cheap, for frequent checks).
         maps: The map digest (observed cells of the own map).
         merged: The observed cells of the robot's merged view of the team's maps.
+        layers: Its own elevation and traversability map (:class:`MapLayers`).
+        candidates: The latest plan's candidates with their utility terms.
+        closeups: The close-up images taken since the last report that asked.
     """
 
     tasks: bool = False
     task_ids: tuple[str, ...] = ()
     maps: bool = False
     merged: bool = False
+    layers: bool = False
+    candidates: bool = False
+    closeups: bool = False
 
 
 @dataclass
@@ -233,6 +295,10 @@ class AgentReport:
         observed: Observed cells of its own map, bit-packed (when requested).
         observed_shape: Shape of the unpacked map.
         merged_observed: Observed cells of its merged view, bit-packed (when requested).
+        layers: Its own elevation and traversability map (when requested).
+        candidates: The latest plan's candidates and their terms (when requested; None
+            when the planner reports none).
+        closeups: Close-up images since the last report that asked (when requested).
     """
 
     robot: str
@@ -255,6 +321,9 @@ class AgentReport:
     observed: np.ndarray | None = None
     observed_shape: tuple[int, int] | None = None
     merged_observed: np.ndarray | None = None
+    layers: MapLayers | None = None
+    candidates: Candidates | None = None
+    closeups: tuple[Closeup, ...] = ()
 
     def observed_mask(self) -> np.ndarray | None:
         """The own map's observed cells as a boolean grid (None when not in the report)."""
@@ -278,7 +347,7 @@ PORT_TYPES: dict[str, type] = {
     c.__name__: c
     for c in (ImageRequest, InstrumentRequest, ArmPose, ImageResult, RockComposition,
               GroundSample, Observation, Command, Event, PlanStep, ReportRequest, AgentReport,
-              Task)
+              MapLayers, Candidates, Closeup, Task)
 }
 _ENUMS: dict[str, type[enum.Enum]] = {"Stage": Stage}
 _LEN = struct.Struct("!I")

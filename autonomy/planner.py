@@ -39,7 +39,13 @@ import numpy as np
 
 from autonomy.taskdb import TaskDB
 from autonomy.tasks import Stage, kind_index
-from autonomy.utility import EuclideanPathCost, PathCostProvider, RobotProfile, utility
+from autonomy.utility import (
+    EuclideanPathCost,
+    PathCostProvider,
+    RobotProfile,
+    UtilityTerms,
+    utility,
+)
 
 NEG = -np.inf
 _RECHARGE = kind_index("recharge")
@@ -65,6 +71,23 @@ class PlanStep:
     utility: float
     optimality: float
     after: EstState
+    #: Weighted utility terms by name (``type``, ``path``, ``battery``, ``health``); for
+    #: logging only, empty where a planner does not fill them.
+    terms: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(slots=True)
+class CandidateTerms:
+    """Depth-1 candidates of a plan with their weighted utility terms (for logging only).
+
+    The path term uses the straight-line length (the filter's bound), so no path query is
+    made for them; ``bid`` is the reference Eq. 2 subtracts (others' best bid or floor).
+    """
+
+    task_ids: tuple[str, ...]
+    xy: np.ndarray
+    terms: UtilityTerms
+    bid: np.ndarray
 
 
 @dataclass(slots=True)
@@ -73,6 +96,7 @@ class Plan:
 
     steps: list[PlanStep] = field(default_factory=list)
     exact_queries: int = 0
+    candidates: CandidateTerms | None = None
 
     @property
     def ids(self) -> list[str]:
@@ -226,6 +250,8 @@ def select_plan(ctx: PlanContext, c: _Cands, depth: int, path: PathCostProvider,
         if d == 0 and cur_i >= 0:
             bonus[cur_i] = hysteresis
         idx_all = np.flatnonzero(alive)
+        if d == 0 and m:
+            plan.candidates = _candidate_terms(prof, c, s, db.ids())
         if d == 0 and ctx.locked and cur_i >= 0:
             idx_all = np.array([cur_i])
         if len(idx_all) == 0:
@@ -264,11 +290,21 @@ def select_plan(ctx: PlanContext, c: _Cands, depth: int, path: PathCostProvider,
             s.battery - plen * per_m - c.dur[best_i] * prof.battery_per_s_task)
         after = EstState(float(c.pos[best_i, 0]), float(c.pos[best_i, 1]), nb, s.health,
                          s.t + plen / max(prof.speed, 1e-9) + float(c.dur[best_i]))
+        ut = utility(prof.weights, float(c.type_u[best_i]), plen, s.battery,
+                     float(c.base_dist[best_i]), s.health)
         plan.steps.append(PlanStep(db.ids()[int(c.slot[best_i])], int(c.slot[best_i]), u,
-                                   best_o - float(bonus[best_i]), after))
+                                   best_o - float(bonus[best_i]), after,
+                                   {"type": float(ut.type), "path": float(ut.path),
+                                    "battery": float(ut.battery), "health": float(ut.health)}))
         alive[best_i] = False
         s = after
     return plan
+
+
+def _candidate_terms(prof: RobotProfile, c: _Cands, s: EstState, ids: list[str]) -> CandidateTerms:
+    """Terms of every candidate at state ``s`` over straight-line paths (logging only)."""
+    t = utility(prof.weights, c.type_u, _euclid(s, c.pos), s.battery, c.base_dist, s.health)
+    return CandidateTerms(tuple(ids[int(i)] for i in c.slot), c.pos.copy(), t, c.ref.copy())
 
 
 def _bound(prof: RobotProfile, c: _Cands, idx: np.ndarray, s: EstState, per_m: float,
