@@ -14,6 +14,13 @@ Frame layout (network byte order)::
     trailer            4 B CRC32 of everything before, or 32 B HMAC-SHA256 with the
                        sender's key from a :class:`Keyring`
 
+A DELTA body is a JSON list of task rows ``[id, kind, x, y, creator, params, duration,
+stage, epoch, owner, utility, lease, version]``; a row may carry a 14th element, the
+creator's Ed25519 signature of the task's immutable fields (base64 of 64 B,
+:mod:`autonomy.keys`), which receivers holding the team's public keys require before a task
+enters their replica. Rows without it are byte for byte the version-1 rows they always were,
+so runs without creation signatures send exactly the frames they sent before.
+
 Anything malformed, truncated, of another version, failing its checksum/signature or
 replayed raises :class:`DecodeError` with a ``reason``; the receiving node counts and logs it
 and carries on.
@@ -21,20 +28,26 @@ and carries on.
 
 from __future__ import annotations
 
+import base64
+import binascii
 import hashlib
 import hmac
 import json
 import math
 import struct
 import zlib
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from autonomy.taskdb import N_BUCKETS
 from autonomy.tasks import Stage, Task, kind_spec
+
+if TYPE_CHECKING:
+    from autonomy.keys import CreatorKeys
 
 MAGIC = b"FS"
 WIRE_VERSION = 1
@@ -80,14 +93,22 @@ class DecodeError(ValueError):
 
 
 class Keyring:
-    """Per-robot HMAC keys.
+    """Per-robot HMAC keys, and optionally the team's creation-signature keys.
 
     Args:
-        keys: Node id → secret key bytes.
+        keys: Node id → secret key bytes (the frame layer's HMAC keys).
+        creators: Ed25519 keys of the team's writers (:class:`autonomy.keys.CreatorKeys`):
+            with them every node signs the tasks it creates and accepts a new task only
+            with its creator's valid signature. None: creations are not signed (as before).
+        frames: False for a keyring that only carries ``creators``: frames then keep their
+            CRC32 trailer (no HMAC, no replay window), as without a keyring.
     """
 
-    def __init__(self, keys: dict[str, bytes]) -> None:
+    def __init__(self, keys: dict[str, bytes], creators: CreatorKeys | None = None,
+                 frames: bool = True) -> None:
         self._keys = dict(keys)
+        self.creators = creators
+        self.frames = frames
 
     def key(self, node_id: str) -> bytes | None:
         """The key of a node, or None if it has none."""
@@ -107,6 +128,8 @@ class Message:
             (timestamp, dict task id → utility); APP → (channel, bytes); PORT → the
             agent-port message (an ``autonomy.messages`` object).
         size: Size of the frame in bytes.
+        signatures: DELTA only: task id → the creator's signature carried with that task
+            (rows without one are absent).
     """
 
     type: MsgType
@@ -114,11 +137,20 @@ class Message:
     counter: int
     payload: Any
     size: int
+    signatures: dict[str, bytes] = field(default_factory=dict)
 
 
-def _task_row(t: Task) -> list:
-    return [t.id, t.kind, t.x, t.y, t.creator, t.params, t.duration, int(t.stage), t.epoch,
-            t.owner, t.utility, t.lease, t.version]
+def _task_row(t: Task, sig: bytes | None = None) -> list:
+    row = [t.id, t.kind, t.x, t.y, t.creator, t.params, t.duration, int(t.stage), t.epoch,
+           t.owner, t.utility, t.lease, t.version]
+    if sig is not None:
+        row.append(base64.b64encode(sig).decode("ascii"))
+    return row
+
+
+#: Length of a creation signature (Ed25519) and of its base64 form in a row.
+SIG_LEN = 64
+_SIG_B64_LEN = 88
 
 
 def _text(v: Any) -> bool:
@@ -159,10 +191,23 @@ def _shallow(v: Any, depth: int = MAX_PARAMS_DEPTH) -> bool:
     return True
 
 
+def _row_sig(v: Any) -> bytes:
+    """The creation signature of a row's 14th element (strict base64 of 64 B)."""
+    if not isinstance(v, str) or len(v) != _SIG_B64_LEN:
+        raise DecodeError("body", "bad creation signature")
+    try:
+        sig = base64.b64decode(v.encode("ascii"), validate=True)
+    except (UnicodeEncodeError, binascii.Error, ValueError):
+        raise DecodeError("body", "bad creation signature") from None
+    if len(sig) != SIG_LEN:
+        raise DecodeError("body", "bad creation signature")
+    return sig
+
+
 def _row_task(r: Any) -> Task:
-    if not isinstance(r, list) or len(r) != 13:
+    if not isinstance(r, list) or len(r) not in (13, 14):
         raise DecodeError("body", "bad task row")
-    tid, kind, x, y, creator, params, dur, stage, epoch, owner, util, lease, ver = r
+    tid, kind, x, y, creator, params, dur, stage, epoch, owner, util, lease, ver = r[:13]
     if not (_text(tid) and _text(kind) and _text(creator) and _text(owner)
             and isinstance(params, dict)):
         raise DecodeError("body", "bad task field types")
@@ -202,8 +247,10 @@ class Codec:
 
     Args:
         node_id: The node's id (written as sender).
-        keyring: If given, frames are signed with the node's key and incoming frames must
-            carry a valid HMAC of their sender's key and a fresh counter.
+        keyring: If given (and not ``frames=False``), frames are signed with the node's key
+            and incoming frames must carry a valid HMAC of their sender's key and a fresh
+            counter. Creation signatures are not the codec's business: it carries them
+            (:attr:`Message.signatures`), the replica checks them.
     """
 
     def __init__(self, node_id: str, keyring: Keyring | None = None) -> None:
@@ -211,7 +258,8 @@ class Codec:
         self._sender = node_id.encode()
         if len(self._sender) > 255:
             raise ValueError("node id too long")
-        self.keyring = keyring
+        #: The frame layer's HMAC keys (None: CRC32 frames).
+        self.keyring = keyring if keyring is not None and keyring.frames else None
         self.counter = 0
         self._seen: dict[str, tuple[int, set[int]]] = {}
 
@@ -231,9 +279,18 @@ class Codec:
     def _pack_json(obj: Any) -> bytes:
         return zlib.compress(json.dumps(obj, separators=(",", ":")).encode(), 6)
 
-    def encode_delta(self, tasks: list[Task]) -> bytes:
-        """Frame a list of task states."""
-        return self._frame(MsgType.DELTA, self._pack_json([_task_row(t) for t in tasks]))
+    def encode_delta(self, tasks: list[Task],
+                     signatures: Mapping[str, bytes] | None = None) -> bytes:
+        """Frame a list of task states.
+
+        Args:
+            tasks: The states.
+            signatures: Task id → its creator's signature, sent with the task where known
+                (a relay forwards the creator's signature; it cannot make one).
+        """
+        sig = signatures.get if signatures else (lambda _tid: None)
+        return self._frame(MsgType.DELTA, self._pack_json([_task_row(t, sig(t.id))
+                                                           for t in tasks]))
 
     def encode_digest(self, count: int, buckets: np.ndarray) -> bytes:
         """Frame a replica digest (task count + bucket hashes)."""
@@ -307,9 +364,12 @@ class Codec:
         except ValueError:
             raise DecodeError("type", str(mtype)) from None
         payload = self._body(mt, data[_HEADER.size + slen: end])
+        sigs: dict[str, bytes] = {}
+        if mt == MsgType.DELTA:
+            payload, sigs = payload
         if self.keyring is not None:
             self._check_replay(sender, counter)  # only after the MAC proved the counter
-        return Message(mt, sender, counter, payload, len(data))
+        return Message(mt, sender, counter, payload, len(data), sigs)
 
     def _check_replay(self, sender: str, counter: int) -> None:
         top, recent = self._seen.get(sender, (0, set()))
@@ -357,7 +417,13 @@ class Codec:
             if mt == MsgType.DELTA:
                 if not isinstance(obj, list):
                     raise DecodeError("body", "delta not a list")
-                return [_row_task(r) for r in obj]
+                tasks, sigs = [], {}
+                for r in obj:
+                    t = _row_task(r)
+                    if len(r) == 14:
+                        sigs[t.id] = _row_sig(r[13])
+                    tasks.append(t)
+                return tasks, sigs
             if not isinstance(obj, list) or len(obj) != 2:
                 raise DecodeError("body", "expected [header, items]")
             if mt == MsgType.SUMMARY:

@@ -15,13 +15,16 @@ from __future__ import annotations
 
 import hashlib
 import struct
-from collections.abc import Iterable, ValuesView
+from collections.abc import Iterable, Mapping, ValuesView
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from autonomy.tasks import Stage, Task, claim_beats, dominates, kind_index, kind_spec, make_task_id
+
+if TYPE_CHECKING:
+    from autonomy.keys import CreatorKeys
 
 #: Buckets of the anti-entropy digest (a power of two keeps the id → bucket map cheap).
 N_BUCKETS = 64
@@ -56,13 +59,27 @@ class TaskDB:
         robot_id: Id of the robot that owns this replica (its writes carry this id).
         authorized: If given, the creator ids allowed to create tasks; merged tasks from any
             other creator are rejected and counted (invariant 2).
+        keys: The team's creation keys (:class:`autonomy.keys.CreatorKeys`, this robot's
+            view: every public key, its own private key). With them each task this robot
+            creates is signed once (:meth:`signature`), and a merged task new to the replica
+            is accepted only with its creator's valid signature (else rejected and counted
+            in :attr:`forged`). None: nothing is signed or checked (as before).
     """
 
-    def __init__(self, robot_id: str, authorized: Iterable[str] | None = None) -> None:
+    def __init__(self, robot_id: str, authorized: Iterable[str] | None = None,
+                 keys: CreatorKeys | None = None) -> None:
         if ":" in robot_id:
             raise ValueError("robot id must not contain ':'")
         self.robot_id = robot_id
         self.authorized = set(authorized) if authorized is not None else None
+        self.keys = keys
+        self._signs = keys is not None and keys.can_sign(robot_id)
+        #: Task id → its creator's signature (own creations and verified merges), relayed
+        #: with the task in every DELTA.
+        self.signatures: dict[str, bytes] = {}
+        #: New tasks rejected because their creation signature was missing or wrong
+        #: (also counted in :attr:`rejected`).
+        self.forged = 0
         self.clock = 0
         self._counter = 0
         #: Ids this writer created, in order (its own log, for the invariant checker).
@@ -163,6 +180,10 @@ class TaskDB:
                     out.append(self._tasks[tid])
         return out
 
+    def signature(self, task_id: str) -> bytes | None:
+        """The creator's signature of a task, if this replica holds one."""
+        return self.signatures.get(task_id)
+
     def pop_dirty(self) -> list[Task]:
         """Tasks changed by this robot's own writes since the last call (for eager push)."""
         out = [self._tasks[t] for t in sorted(self._dirty)]
@@ -202,6 +223,9 @@ class TaskDB:
             tid, kind, float(pos[0]), float(pos[1]), self.robot_id, dict(params or {}),
             spec.default_duration_s if duration is None else float(duration),
         )
+        if self._signs:
+            assert self.keys is not None
+            self.signatures[tid] = self.keys.sign_task(t)  # once: the fields never change
         t.version = self._tick()
         self._store(t)
         self._dirty.add(tid)
@@ -302,13 +326,17 @@ class TaskDB:
         return True
 
     # ------------------------------------------------------------------ merge
-    def merge_many(self, incoming: Iterable[Task], owned: bool = False) -> list[LostClaim]:
+    def merge_many(self, incoming: Iterable[Task], owned: bool = False,
+                   signatures: Mapping[str, bytes] | None = None) -> list[LostClaim]:
         """Join received task states into this replica.
 
         Args:
             incoming: Task states from a peer.
             owned: True if the caller hands the objects over (e.g. freshly decoded), so
                 they may be stored without a copy.
+            signatures: Task id → creator's signature received with the states. With
+                :attr:`keys`, a task new to the replica needs a valid one; a task already
+                held merges its state alone (its immutable fields were checked once).
 
         Returns:
             A :class:`LostClaim` for every task this robot owned before and not after.
@@ -324,6 +352,13 @@ class TaskDB:
                 if inc.id.partition(":")[0] != inc.creator:
                     self.rejected += 1  # an id must name its creator, or ids could collide
                     continue
+                sig = signatures.get(inc.id) if signatures else None
+                if self.keys is not None and not self.keys.verify_task(inc, sig):
+                    self.rejected += 1  # no proof its creator made it: a forgery
+                    self.forged += 1
+                    continue
+                if sig is not None:
+                    self.signatures[inc.id] = sig
                 t = inc if owned else inc.copy()
                 if t.version > self.clock:
                     self.clock = t.version

@@ -8,6 +8,7 @@ meaning is decided once.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,6 +23,9 @@ from robots.base import Capabilities
 from sim.lidar import LidarPattern
 from worlds.generators import LunarConfig, desert, lunar, make_world
 from worlds.terrain import World
+
+if TYPE_CHECKING:
+    from autonomy.keys import CreatorKeys
 
 #: Task kinds an explore-only run keeps (frontier exploration, and going home to charge).
 EXPLORE_ONLY_KINDS = ("exploration", "recharge")
@@ -82,16 +86,37 @@ def blackout_windows(scn: Scenario, duration: float) -> list[tuple[float, float]
     return sorted(out)
 
 
+def creator_keys(scn: Scenario, ids: list[str]) -> CreatorKeys | None:
+    """The writers' Ed25519 creation keys: from ``security.keys_dir`` (relative paths from
+    the working directory), else derived from the seed when ``security.sign_creations``
+    (not secret: a simulation convenience), else None (creations unsigned)."""
+    sec = scn.security
+    if sec.keys_dir:
+        from autonomy.keys import KeyFileError, load_key_dir
+
+        try:
+            return load_key_dir(sec.keys_dir, ids)
+        except KeyFileError as e:
+            raise ScenarioError(f"security.keys_dir: {e}") from None
+    if sec.sign_creations:
+        from autonomy.keys import derive_keys
+
+        return derive_keys(scn.seed, ids)
+    return None
+
+
 def keyring(scn: Scenario, ids: list[str]) -> Keyring | None:
-    """The team's HMAC keyring (None when the scenario signs nothing)."""
+    """The team's keys: the HMAC keyring of the frame layer and, when the scenario signs
+    creations, the writers' Ed25519 keys (None when the scenario signs nothing)."""
     keys = scn.security.keyring
+    creators = creator_keys(scn, ids)
     if not keys:
-        return None
+        return None if creators is None else Keyring({}, creators, frames=False)
     missing = [k for k in ids if k not in keys]
     if missing:
         raise ScenarioError(f"security.keyring: missing keys for {missing}")
     try:
-        return Keyring({k: bytes.fromhex(v) for k, v in keys.items()})
+        return Keyring({k: bytes.fromhex(v) for k, v in keys.items()}, creators)
     except ValueError:
         raise ScenarioError("security.keyring: expected hexadecimal keys") from None
 

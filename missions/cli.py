@@ -185,6 +185,21 @@ def cmd_fuzz(args: argparse.Namespace) -> int:
     return 1 if result.get("crashes") else 0
 
 
+def cmd_keygen(args: argparse.Namespace) -> int:
+    from autonomy.keys import KeyFileError, write_key_dir
+
+    team = [t.strip() for t in args.team.split(",")]
+    try:
+        files = write_key_dir(args.out, team, seed=args.seed, force=args.force)
+    except KeyFileError as exc:
+        raise UserError(f"keygen: {exc}") from None
+    how = (f"derived from seed {args.seed} (deterministic, NOT secret: for tests and "
+           "simulation)" if args.seed is not None else "from os.urandom")
+    print(f"wrote {len(files)} key files for {', '.join(team)} to {args.out} ({how}); "
+          f"name the directory in the scenario: --set security.keys_dir={args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
     p = _Parser(
@@ -226,6 +241,16 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--seed", type=_seed, default=0)
     f.add_argument("--json", action="store_true")
     f.set_defaults(fn=cmd_fuzz)
+
+    g = sub.add_parser("keygen", help="write per-robot Ed25519 creation-signing keys")
+    g.add_argument("--out", required=True, help="key directory (<id>.key, <id>.pub)")
+    g.add_argument("--team", default="spot,anymal,husky,mc",
+                   help="comma-separated writer ids, mission control included")
+    g.add_argument("--seed", type=_seed, default=None,
+                   help="derive the keys from this scenario seed (reproducible, not secret); "
+                        "default: fresh random keys")
+    g.add_argument("--force", action="store_true", help="overwrite existing key files")
+    g.set_defaults(fn=cmd_keygen)
 
     commands.add_subcommands(sub)
     return p

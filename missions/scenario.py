@@ -291,9 +291,20 @@ class FaultSpec(_Strict):
 
 
 class SecuritySpec(_Strict):
-    """Message authentication."""
+    """Message authentication.
+
+    ``keyring``: hex HMAC keys of the frame layer (every frame carries its sender's MAC).
+    ``keys_dir``: a directory of per-writer Ed25519 keys (``<id>.key``, ``<id>.pub``, made by
+    ``fieldsim keygen``): every robot and mission control signs the tasks it creates and
+    accepts a new task only with its creator's signature. ``sign_creations``: the same with
+    keys derived from the scenario seed when no ``keys_dir`` is given (a test and simulation
+    convenience, not security: the seed gives away every key). Neither: creations are not
+    signed, exactly as before.
+    """
 
     keyring: dict[str, str] = Field(default_factory=dict)
+    keys_dir: str | None = None
+    sign_creations: bool = False
     intruders: Annotated[int, Field(ge=0, le=10)] = 0
 
 
