@@ -1,4 +1,8 @@
-"""Mission subcommands of the CLI: ``run``, ``compare``, ``chaos``, ``explore``, ``missions``.
+"""Mission subcommands of the CLI: ``run``, ``compare``, ``chaos``, ``sweep``, ``explore``,
+``missions``.
+
+``compare``, ``chaos`` and ``sweep`` run their missions on an engine (``missions/engines.py``:
+the local process pool by default, or Dask distributed with ``--engine dask``).
 
 Output goes to a directory; every file is written under a temporary name and renamed when
 complete, so an interrupted run never leaves a ``summary.json`` that looks finished.
@@ -11,7 +15,6 @@ import json
 import os
 import statistics
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 
@@ -104,6 +107,29 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
                    help="override a scenario field (repeatable), e.g. planner.depth=2")
 
 
+def _workers(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number ≥ 1, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number ≥ 1, got {v}")
+    return v
+
+
+def _add_engine_options(p: argparse.ArgumentParser) -> None:
+    from missions.engines import engine_names
+
+    p.add_argument("--engine", choices=engine_names(), default="local",
+                   help="where the runs go: local (a process pool, the default) or dask "
+                        "(needs the cluster extra: pip install -e \".[cluster]\")")
+    p.add_argument("--address", metavar="ADDR",
+                   help="a running cluster's scheduler, e.g. tcp://10.0.0.5:8786 (without it "
+                        "a cluster engine starts a local cluster of --workers workers)")
+    p.add_argument("--workers", type=_workers, default=min(2, os.cpu_count() or 1),
+                   help="worker processes of the local pool or local cluster")
+
+
 def add_subcommands(sub) -> None:
     """Register the mission subcommands on the CLI's subparsers."""
     r = sub.add_parser("run", help="run a mission headless")
@@ -121,19 +147,30 @@ def add_subcommands(sub) -> None:
     c.add_argument("--planners", type=_planners, default=["paper", "greedy", "uncoordinated", "oracle"])
     c.add_argument("--seeds", type=_seeds, default=[1, 2, 3, 4, 5])
     c.add_argument("--out", default="out/compare")
-    c.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     c.add_argument("--record", action="store_true", help="also write a recording per run")
     _add_run_options(c)
+    _add_engine_options(c)
     c.set_defaults(fn=cmd_compare)
 
     k = sub.add_parser("chaos", help="run the mission under random faults and check invariants")
     k.add_argument("mission")
     k.add_argument("--seeds", type=_seeds, default=list(range(1, 11)))
     k.add_argument("--out", default="out/chaos")
-    k.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     k.add_argument("--intruders", type=int, default=1, help="intruder nodes per run")
     _add_run_options(k)
+    _add_engine_options(k)
     k.set_defaults(fn=cmd_chaos)
+
+    w = sub.add_parser("sweep", help="run a grid over scenario fields x seeds")
+    w.add_argument("mission")
+    w.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
+                   help="a scenario field and its values (parsed like --set values; "
+                        "repeatable, the grid is the product), e.g. planner.depth=1,2,3,4")
+    w.add_argument("--seeds", type=_seeds, default=[1, 2, 3, 4, 5])
+    w.add_argument("--out", default="out/sweep")
+    _add_run_options(w)
+    _add_engine_options(w)
+    w.set_defaults(fn=_cmd_sweep)
 
     e = sub.add_parser("explore", help="frontier exploration only, in physics")
     e.add_argument("--world", default="lunar", choices=["lunar", "desert"])
@@ -218,6 +255,49 @@ def _run_one(args: tuple) -> dict:
         return {"mission": scn.name, "seed": seed, "planner": planner, "crash": repr(exc)}
 
 
+def _engine(args: argparse.Namespace):
+    """The engine ``--engine/--address/--workers`` name (its errors are user errors)."""
+    from missions.cli import UserError
+    from missions.engines import EngineError, make_engine
+
+    try:
+        return make_engine(args.engine, workers=args.workers, address=args.address)
+    except EngineError as exc:
+        raise UserError(str(exc)) from None
+
+
+def run_jobs(args: argparse.Namespace, jobs: list, describe=None) -> list:
+    """Run ``jobs`` on the engine the options name, a progress line per finished run on
+    stderr; the outcomes in the jobs' order."""
+    import time
+
+    from missions.engines import stderr_progress
+
+    with _engine(args) as engine:
+        t0 = time.perf_counter()
+        print(f"{len(jobs)} run(s) on {engine.describe()}", file=sys.stderr, flush=True)
+        outcomes = engine.run(jobs, stderr_progress(describe))
+        failed = sum(1 for o in outcomes if not o.ok)
+        print(f"{len(jobs)} run(s) in {time.perf_counter() - t0:.0f} s wall"
+              + (f", {failed} failed" if failed else ""), file=sys.stderr, flush=True)
+    return outcomes
+
+
+def _describe_summary(s: dict) -> str:
+    if "crash" in s:
+        return f"crashed: {s['crash']}"
+    c = s.get("coverage", {})
+    t99 = c.get("t99_s")
+    return (f"coverage {100 * c.get('final', 0):.1f} %, t99 {'-' if t99 is None else f'{t99:.0f}'} s"
+            f", RTF {s.get('real_time_factor')}")
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from missions.sweep import cmd_sweep
+
+    return cmd_sweep(args)
+
+
 def _write_json(path: Path, obj) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".partial")
@@ -261,11 +341,16 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     _load(args.mission, args.set)  # validate once, before starting workers
     out = Path(args.out)
-    jobs = [(args.mission, args.set, s, p, str(out / p / f"seed{s}"), args.record, args.duration,
-             args.stop_at_coverage, None, 0) for p in args.planners for s in args.seeds]
-    with ProcessPoolExecutor(max(1, args.workers)) as pool:
-        results = list(pool.map(_run_one, jobs))
-    report: dict = {"mission": args.mission, "seeds": args.seeds, "planners": {}}
+    from missions.engines import Job
+
+    jobs = [(args.mission, args.set, s, p, str((out / p / f"seed{s}").resolve()), args.record,
+             args.duration, args.stop_at_coverage, None, 0) for p in args.planners for s in args.seeds]
+    outcomes = run_jobs(args, [Job((j[3], j[2]), _run_one, (j,), f"{j[3]} seed {j[2]}")
+                               for j in jobs], _describe_summary)
+    results = [o.value if o.ok else {"mission": args.mission, "seed": j[2], "planner": j[3],
+                                     "error": o.error} for j, o in zip(jobs, outcomes, strict=True)]
+    report: dict = {"mission": args.mission, "seeds": args.seeds, "engine": args.engine,
+                    "failed": sum(1 for o in outcomes if not o.ok), "planners": {}}
     for p in args.planners:
         runs = [r for (_, _, _, pp, *_), r in zip(jobs, results, strict=True) if pp == p]
         report["planners"][p] = {
@@ -295,16 +380,21 @@ def cmd_compare(args: argparse.Namespace) -> int:
     print(format_table(rows, ["planner", "t99 s", "t95 s", "dup work s", "explorer overlap",
                               "ground samples", "rocks analysed", "reached 99 %"]))
     print(f"ratios of median t99: {ratios}\nwrote {out / 'compare.json'}")
-    return 0
+    return 1 if outcomes and all(not o.ok for o in outcomes) else 0
 
 
 def cmd_chaos(args: argparse.Namespace) -> int:
     _load(args.mission, args.set)
     out = Path(args.out)
-    jobs = [(args.mission, args.set, s, None, str(out / f"seed{s}"), False, args.duration,
-             args.stop_at_coverage, True, args.intruders) for s in args.seeds]
-    with ProcessPoolExecutor(max(1, args.workers)) as pool:
-        results = list(pool.map(_run_one, jobs))
+    from missions.engines import Job
+
+    jobs = [(args.mission, args.set, s, None, str((out / f"seed{s}").resolve()), False,
+             args.duration, args.stop_at_coverage, True, args.intruders) for s in args.seeds]
+    outcomes = run_jobs(args, [Job((j[2],), _run_one, (j,), f"seed {j[2]}") for j in jobs],
+                        _describe_summary)
+    # A run the engine lost (its worker died) is a crash, like one that raised in the mission.
+    results = [o.value if o.ok else {"seed": j[2], "crash": o.error}
+               for j, o in zip(jobs, outcomes, strict=True)]
     runs = []
     for s, r in zip(args.seeds, results, strict=True):
         rel = r.get("reliability", {})
