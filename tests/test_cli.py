@@ -190,7 +190,7 @@ def _parse_error(capsys, *argv: str) -> str:
     return err
 
 
-@pytest.mark.parametrize("command", ["run", "compare", "chaos"])
+@pytest.mark.parametrize("command", ["run", "compare", "chaos", "sweep"])
 @pytest.mark.parametrize("value", ["inf", "-inf", "nan", "1e309", "0", "-5"])
 def test_mission_duration_must_be_positive_and_finite(capsys, command: str, value: str) -> None:
     # `fieldsim run esric --duration inf` used to be accepted and never end.
@@ -214,6 +214,7 @@ def test_explore_duration_must_be_finite(capsys) -> None:
         ("compare", "esric", "--seeds=-1"),
         ("compare", "esric", "--seeds=1,4294967296"),
         ("chaos", "esric", "--seeds=4294967290-4294967300"),
+        ("sweep", "esric", "--seeds=-1"),
     ],
 )
 def test_out_of_range_seeds_are_rejected(capsys, argv: tuple[str, ...]) -> None:
@@ -293,3 +294,36 @@ def test_missions_parts_lists_every_registry_and_what_it_holds(capsys) -> None:
         assert f"\n{part} " in f"\n{out}"
     # Run-time registrations show up, the shipped parts are there.
     assert "survey_stop" in out and "context_image" in out and "ground_grid" in out
+
+
+@pytest.mark.parametrize("command", ["compare", "chaos", "sweep"])
+@pytest.mark.parametrize(("argv", "says"), [
+    (["--engine=ray"], "--engine: invalid choice: 'ray'"),
+    (["--workers=0"], "--workers: expected a whole number ≥ 1, got 0"),
+    (["--workers=two"], "--workers: expected a whole number ≥ 1, got 'two'"),
+])
+def test_engine_options_are_checked(capsys, command: str, argv: list[str], says: str) -> None:
+    err = _parse_error(capsys, command, "esric", *argv)
+    assert says in err
+
+
+def test_sweep_parses_its_grid_and_engine_options() -> None:
+    from missions.cli import build_parser
+
+    a = build_parser().parse_args(["sweep", "esric", "--grid", "planner.depth=1,2,3,4",
+                                   "--grid", "planner.period_s=1,2", "--seeds", "1-5",
+                                   "--engine", "dask", "--address", "tcp://127.0.0.1:8786",
+                                   "--stop-at-coverage", "0.99", "--duration", "30"])
+    assert a.grid == ["planner.depth=1,2,3,4", "planner.period_s=1,2"] and a.seeds == [1, 2, 3, 4, 5]
+    assert (a.engine, a.address, a.stop_at_coverage, a.duration) == (
+        "dask", "tcp://127.0.0.1:8786", 0.99, 30.0)
+    assert build_parser().parse_args(["sweep", "esric"]).engine == "local"
+
+
+def test_sweep_with_a_bad_set_value_fails_before_any_run(tmp_path, capsys) -> None:
+    out = tmp_path / "s"
+    rc = main(["sweep", "esric", "--grid", "planner.depth=1,2", "--set", "planner.period_s=-1",
+               "--seeds", "1", "--duration", "5", "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert rc == USAGE_ERROR and len(err.splitlines()) == 1 and "Traceback" not in err
+    assert "planner.period_s" in err and not out.exists()
