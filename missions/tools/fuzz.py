@@ -9,14 +9,18 @@
 * ``node`` / ``node_keyring``: ``TaskNode._receive`` of a relay node without / with the
   keyring, i.e. decode *and* merge into its replica, answer digests and summaries, record
   bids and app payloads; every ``tick_every`` inputs a planning node ticks once on the
-  replica the fuzzer filled.
+  replica the fuzzer filled;
+* ``node_signed``: the same with the keyring and the writers' Ed25519 creation keys, so a
+  task new to its replica must carry its creator's valid signature (the optional 14th
+  element of a DELTA row).
 
 A *crash* is any exception other than :class:`~autonomy.codec.DecodeError`. Inputs are
 built from every message type: raw random bytes, bit/byte flips, truncations, extensions,
 header field changes (with the checksum or MAC recomputed so the change is what gets
 tested), valid-checksum garbage and zlib-garbage bodies, random JSON of the wrong shape,
-and valid task rows with one field replaced by a hostile value (NaN, inf, huge or
-negative numbers, lone surrogates, deep nesting, wrong types).
+valid task rows with one field replaced by a hostile value (NaN, inf, huge or
+negative numbers, lone surrogates, deep nesting, wrong types), and creation signatures that
+are flipped, borrowed from another task, random, malformed, or genuine on a tampered row.
 
 Everything is driven by one ``numpy.random.Generator`` seeded from ``seed``: a run is
 reproducible, and a crash report names the input that caused it.
@@ -24,6 +28,7 @@ reproducible, and a crash report names the input that caused it.
 
 from __future__ import annotations
 
+import base64
 import hashlib
 import hmac
 import json
@@ -49,6 +54,7 @@ from autonomy.codec import (
     _task_row,
 )
 from autonomy.codec import MsgType as MT
+from autonomy.keys import derive_keys
 from autonomy.network import LinkParams, SimNetwork
 from autonomy.seeding import stream
 from autonomy.taskdb import N_BUCKETS, TaskDB
@@ -57,6 +63,8 @@ from autonomy.utility import RobotProfile
 
 _KEYS = {"a": b"key-a", "b": b"key-b", "mc": b"key-mc"}
 _SENDER = "a"
+#: The writers' creation keys (derived, as ``security.sign_creations`` does, from seed 0).
+_CREATORS = derive_keys(0, sorted(_KEYS))
 #: Values that broke, or could break, naive decoders and the code behind them.
 _HOSTILE: list[Any] = [
     float("nan"), float("inf"), -float("inf"), 10**30, -(10**30), 2**63, 2**64, -1, 0, 1.5,
@@ -114,13 +122,17 @@ class _Gen:
     def __init__(self, rng: np.random.Generator) -> None:
         self.rng = rng
         self.counter = 1 << 20
-        db = TaskDB(_SENDER)
+        db = TaskDB(_SENDER, keys=_CREATORS.for_node(_SENDER))
         for i, k in enumerate(kind_names()):
             db.create_task(k, (i * 1.5, -i / 3.0), {"rock": i, "robot": "b"} if i % 2 else {})
         db.claim(f"{_SENDER}:2", -3.25, 1.0, 20.0)
         db.complete(f"{_SENDER}:3")
         self.tasks = list(db.tasks)
-        self.rows = [json.loads(json.dumps(_task_row(t))) for t in self.tasks]
+        self.sigs = dict(db.signatures)
+        # Unsigned rows (13 fields) and signed ones (14: the creator's signature).
+        self.rows = [json.loads(json.dumps(_task_row(t, s))) for t in self.tasks
+                     for s in (None, self.sigs[t.id])]
+        self._n_new = 0
         self.buckets = np.arange(N_BUCKETS, dtype=np.uint64) * np.uint64(2**58)
 
     # ------------------------------------------------------------------ helpers
@@ -151,7 +163,7 @@ class _Gen:
         t = self._i(5)
         if t == 0:
             idx = self.rng.permutation(len(self.tasks))[: 1 + self._i(len(self.tasks))]
-            return c.encode_delta([self.tasks[j] for j in idx])
+            return c.encode_delta([self.tasks[j] for j in idx], self.sigs if self._i(2) else None)
         if t == 1:
             return c.encode_digest(self._i(1000), self.buckets ^ np.uint64(self._i(1 << 30)))
         if t == 2:
@@ -260,9 +272,15 @@ class _Gen:
         for _ in range(1 + self._i(3)):
             row = list(self._pick(self.rows))
             for _ in range(1 + self._i(2)):
-                i = self._i(14)
-                if i == 13:
+                i = self._i(15)
+                if i == 14:
                     row.append(self.rand_json())  # wrong length
+                elif i == 13:  # the signature field: hostile, or a wrong-looking string
+                    v = (self.rand_json() if self._i(2) else
+                         self._pick(["=" * 88, "A" * 87, "A" * 89, "*" * 88, "\ud800" * 88,
+                                     base64.b64encode(self._bytes(self._pick([63, 64, 65])))
+                                     .decode()]))
+                    row[13:] = [v]
                 else:
                     row[i] = self.rand_json() if self._i(3) else self._pick(_HOSTILE)
             if self._i(4) == 0:  # a new task id, so the row is merged as a creation
@@ -278,6 +296,36 @@ class _Gen:
         return build_frame(int(MT.DELTA), _json_body(rows), counter=self._next_counter(),
                            key=self._key())
 
+    def m_sig(self) -> bytes:
+        """A DELTA of new tasks whose creation signatures are forged in some way."""
+        rows = []
+        for _ in range(1 + self._i(3)):
+            t = self._pick(self.tasks)
+            sig = bytearray(self.sigs[t.id])
+            row = json.loads(json.dumps(_task_row(t, bytes(sig))))
+            self._n_new += 1
+            creator = self._pick(["a", "b", "mc", "zed"])
+            row[0], row[4] = f"{creator}:{(1 << 24) + self._n_new}", creator  # new: verified
+            how = self._i(5)
+            if how == 0:
+                sig[self._i(64)] ^= 1 << self._i(8)  # a flipped bit
+            elif how == 1:
+                sig = bytearray(self.sigs[self._pick(self.tasks).id])  # another task's
+            elif how == 2:
+                sig = bytearray(self._bytes(64))
+            elif how == 3:
+                # Genuine for the row it was made for, then one immutable field changed.
+                row[0], row[4] = t.id.replace(_SENDER, creator, 1), creator
+                j = self._pick([1, 2, 3, 5, 6])
+                row[j] = self._pick([0.5, "exploration", {"rock": 99}, 7.0])
+            else:
+                row.pop()  # no signature at all
+            if len(row) == 14:
+                row[13] = base64.b64encode(bytes(sig)).decode()
+            rows.append(row)
+        return build_frame(int(MT.DELTA), _json_body(rows), counter=self._next_counter(),
+                           key=self._key())
+
     def mutators(self) -> list[tuple[str, Callable[[], bytes], float]]:
         """(name, mutator, weight)."""
         return [("random", self.m_random, 1.0), ("bitflip", self.m_bitflip, 2.0),
@@ -285,7 +333,8 @@ class _Gen:
                 ("extend", self.m_extend, 0.5), ("header", self.m_header, 1.5),
                 ("crc_garbage", self.m_crc_garbage, 1.0), ("json_shape", self.m_json_shape,
                                                              1.5),
-                ("row", self.m_row, 3.0), ("valid", self.valid, 0.5)]
+                ("row", self.m_row, 3.0), ("sig", self.m_sig, 1.0),
+                ("valid", self.valid, 0.5)]
 
 
 class _Target:
@@ -315,11 +364,12 @@ def fuzz_decoder(n_inputs: int, seed: int, tick_every: int = 1000,
 
     Returns:
         ``{"inputs", "rejected", "accepted", "crashes", "reasons", "mutators",
-        "targets", "crash_examples"}``: ``rejected``/``accepted``/``reasons`` are those of
+        "targets", "crash_examples", "signed_replica"}``: ``rejected``/``accepted``/``reasons`` are those of
         the keyring decoder (``rejected + accepted == inputs``); ``crashes`` is the total
         over all targets; ``targets`` has the same counts per target; ``mutators`` counts
         inputs per generator; ``crash_examples`` holds (target, mutator, exception, input
-        hex) of the first crashes.
+        hex) of the first crashes; ``signed_replica`` counts the tasks in the verifying
+        node's replica and those of them without a valid creation signature (always 0).
     """
     rng = stream(seed, "fuzz", "inputs")
     gen = _Gen(rng)
@@ -333,10 +383,12 @@ def fuzz_decoder(n_inputs: int, seed: int, tick_every: int = 1000,
     profile = RobotProfile("b", {k: 1.0 for k in kind_names()})
     relay = TaskNode("b", profile, None, net.add_node("b"))
     relay_kr = TaskNode("b", profile, None, net.add_node("b2"), keyring=ring)
+    relay_signed = TaskNode("b", profile, None, net.add_node("b3"),
+                            keyring=Keyring(_KEYS, _CREATORS))
     planner_node = TaskNode("mc", RobotProfile("mc", {k: 1.0 for k in kind_names()}),
                             make_planner("paper"), net.add_node("mc"))
     targets = {"codec": _Target(), "codec_keyring": _Target(), "node": _Target(),
-               "node_keyring": _Target()}
+               "node_keyring": _Target(), "node_signed": _Target()}
     examples: list[tuple[str, str, str, str]] = []
     per_mut: Counter[str] = Counter()
 
@@ -359,7 +411,8 @@ def fuzz_decoder(n_inputs: int, seed: int, tick_every: int = 1000,
                 tgt.reasons[e.reason] += 1
             except Exception:  # noqa: BLE001 - that is what a fuzzer is for
                 crash(tname, name, data)
-        for tname, node in (("node", relay), ("node_keyring", relay_kr)):
+        for tname, node in (("node", relay), ("node_keyring", relay_kr),
+                            ("node_signed", relay_signed)):
             tgt = targets[tname]
             before = sum(node.decode_errors.values())
             try:
@@ -382,9 +435,14 @@ def fuzz_decoder(n_inputs: int, seed: int, tick_every: int = 1000,
                 tr.receive()
     targets["node"].reasons = relay.decode_errors.copy()
     targets["node_keyring"].reasons = relay_kr.decode_errors.copy()
+    targets["node_signed"].reasons = relay_signed.decode_errors.copy()
+    # Every task the verifying node accepted carries its creator's valid signature.
+    unverified = sum(not _CREATORS.verify_task(t, relay_signed.db.signature(t.id))
+                     for t in relay_signed.db.tasks)
     kr = targets["codec_keyring"]
     return {"inputs": n_inputs, "rejected": kr.rejected, "accepted": kr.accepted,
             "crashes": sum(t.crashes for t in targets.values()),
             "reasons": dict(sorted(kr.reasons.items())), "mutators": dict(sorted(
                 per_mut.items())), "targets": {k: t.as_dict() for k, t in targets.items()},
-            "crash_examples": examples}
+            "crash_examples": examples, "signed_replica": {
+                "tasks": len(relay_signed.db), "unverified": unverified}}

@@ -133,3 +133,21 @@ def test_node_counts_logs_and_survives_bad_frames(caplog: pytest.LogCaptureFixtu
     assert b.stats()["decode_errors"] == 5
     assert sum("rejected frame" in r.message for r in caplog.records) == 5
     assert "a:1" in b.db  # the good frame after the junk still got through
+
+
+def test_delta_carries_creation_signatures_per_row() -> None:
+    from autonomy.keys import derive_keys
+
+    keys = derive_keys(3, ["a"])
+    db = TaskDB("a", keys=keys)
+    signed = db.create_task("exploration", (1.0, 2.0))
+    unsigned = TaskDB("a").create_task("exploration", (5.0, 6.0))
+    unsigned.id = "a:77"
+    frame = Codec("a").encode_delta([signed, unsigned], db.signatures)
+    msg = Codec("b").decode(frame)
+    assert [t.id for t in msg.payload] == [signed.id, "a:77"]
+    assert msg.signatures == {signed.id: db.signature(signed.id)}
+    assert keys.verify_task(msg.payload[0], msg.signatures[signed.id])
+    assert WIRE_VERSION == 1  # rows without a signature are the version-1 rows unchanged
+    # Other message types never carry signatures.
+    assert Codec("b").decode(Codec("a").encode_bids(1.0, {})).signatures == {}

@@ -14,9 +14,10 @@ from autonomy.codec import Codec, DecodeError, Keyring
 from autonomy.network import LinkParams, SimNetwork
 from autonomy.tasks import kind_names
 from autonomy.utility import RobotProfile
-from missions.tools.fuzz import _KEYS, _Gen, build_frame, fuzz_decoder
+from missions.tools.fuzz import _CREATORS, _KEYS, _Gen, build_frame, fuzz_decoder
 
 RING = Keyring(_KEYS)
+SIGNED = Keyring(_KEYS, _CREATORS)
 
 
 @pytest.fixture(autouse=True)
@@ -36,6 +37,11 @@ def test_fuzz_5000_inputs_no_crash() -> None:
             "unknown_sender", "body"} <= set(r["reasons"])
     # … and gets well-formed frames through to the merge, not only rejections.
     assert r["targets"]["node"]["accepted"] > 100 and r["accepted"] > 0
+    # The verifying node rejects forged creations and holds only verified tasks.
+    signed = r["targets"]["node_signed"]
+    assert signed["reasons"]["forged_creator"] > 50 and signed["accepted"] > 0
+    assert r["signed_replica"]["tasks"] > 0 and r["signed_replica"]["unverified"] == 0
+    assert "sig" in r["mutators"]
 
 
 def test_fuzz_is_reproducible() -> None:
@@ -69,7 +75,7 @@ def _feed_everywhere(data: bytes) -> None:
             codec.decode(data)
         except DecodeError:
             pass
-    for node in (_node(None), _node(RING)):
+    for node in (_node(None), _node(RING), _node(SIGNED)):
         node._receive(data, 1.0)  # must not raise at all
 
 

@@ -8,6 +8,7 @@ hash); then a good frame still gets through.
 
 from __future__ import annotations
 
+import base64
 import logging
 import math
 import zlib
@@ -18,9 +19,10 @@ import pytest
 
 from autonomy.agent_sync import TaskNode
 from autonomy.codec import MAX_BODY, MAX_INFLATED, WIRE_VERSION, Codec, Keyring, MsgType
+from autonomy.keys import derive_keys, task_bytes
 from autonomy.network import LinkParams, SimNetwork
 from autonomy.taskdb import TaskDB
-from autonomy.tasks import Task
+from autonomy.tasks import Stage, Task
 from autonomy.utility import RobotProfile
 from missions.tools.benchmarks import esric_scenario
 from missions.tools.fuzz import build_frame
@@ -30,16 +32,19 @@ from missions.tools.intruder import CATEGORIES, Intruder
 TEAM = ["spot", "anymal", "husky", "mc"]
 KEYS = {r: f"secret-{r}".encode() for r in TEAM}
 RING = Keyring(KEYS)
+#: The same HMAC keys plus every writer's Ed25519 key (each node uses its own private key).
+CREATORS = derive_keys(0, TEAM)
+SIGNED_RING = Keyring(KEYS, CREATORS)
 
 
-def _node() -> TaskNode:
+def _node(ring: Keyring = RING) -> TaskNode:
     """Receiver 'husky' with the team keyring, holding one task of its own."""
     net = SimNetwork(np.random.default_rng(0), LinkParams(latency_s=0.0))
     for r in TEAM:
         if r != "husky":
             net.add_node(r)
     node = TaskNode("husky", RobotProfile("husky", {"exploration": 1.0}), None,
-                    net.add_node("husky"), keyring=RING, authorized=set(TEAM))
+                    net.add_node("husky"), keyring=ring, authorized=set(TEAM))
     node.create_task("exploration", (3.0, 4.0))
     return node
 
@@ -181,6 +186,12 @@ MALFORMED = {
     "lone surrogate owner": (D, _js([_row(owner="\udfff")])),
     "params not a dict": (D, _js([_row(params=[1, 2])])),
     "params too deep": (D, _js([_row(params=DEEP)])),
+    "row too long": (D, _js([_row() + ["A" * 88, 1]])),
+    "signature not a string": (D, _js([_row() + [64]])),
+    "signature not base64": (D, _js([_row() + ["*" * 88]])),
+    "signature too short": (D, _js([_row() + [base64.b64encode(bytes(63)).decode()]])),
+    "signature too long": (D, _js([_row() + [base64.b64encode(bytes(65)).decode()]])),
+    "signature lone surrogate": (D, _js([_row() + ["\ud800" * 88]])),
     "summary wrong shape": (S, _js({"0": [1, 2]})),
     "summary bucket out of range": (S, _js([[64], []])),
     "summary inf bucket": (S, _js([[math.inf], []])),
@@ -254,17 +265,65 @@ def test_signed_robot_cannot_create_unauthorized_or_misnamed_tasks() -> None:
     assert genuine.id in node.db
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known limitation: with symmetric HMAC keys a task carries no proof of its creator, so "
-    "a signed robot relaying tasks (anti-entropy must, or a dead robot's tasks would never "
-    "reach everyone) cannot be told from one forging a task in another writer's name; "
-    "needs per-task creator signatures with asymmetric keys (e.g. Ed25519)"))
-def test_signed_robot_cannot_forge_a_task_in_another_writers_name() -> None:
-    node = _node()
+def test_signed_robot_cannot_forge_a_task_in_another_writers_name(
+        caplog: pytest.LogCaptureFixture) -> None:
+    """Spot holds every HMAC key of the team (it could even frame as anymal) and its own
+    Ed25519 key, but not anymal's: no task 'created' by anymal gets into husky's replica
+    unless anymal signed it; relaying anymal's genuine tasks still works."""
+    node = _node(SIGNED_RING)
     h = node.db.snapshot_hash()
+    spot_keys = CREATORS.for_node("spot")
+    anymal_db = TaskDB("anymal", keys=CREATORS.for_node("anymal"))
+    genuine = anymal_db.create_task("exploration", (2.0, 2.0))
+    real_sig = anymal_db.signature(genuine.id)
+    assert real_sig is not None
     forged = Task("anymal:99", "exploration", 0.0, 0.0, "anymal", version=1)
-    node._receive(Codec("spot", RING).encode_delta([forged]), 1.0)
+    moved = genuine.copy()
+    moved.x = 40.0  # anymal's real task, moved by spot: the old signature no longer fits
+    as_spot = Task("anymal:98", "exploration", 0.0, 0.0, "anymal", version=1)
+    spot_sig = spot_keys._private["spot"].sign(task_bytes(as_spot))
+    with pytest.raises(KeyError):
+        spot_keys.sign_task(forged)  # spot cannot sign in anymal's name
+    spot = Codec("spot", SIGNED_RING)
+    frames = [
+        spot.encode_delta([forged]),  # no signature
+        spot.encode_delta([forged], {forged.id: real_sig}),  # another task's signature
+        spot.encode_delta([forged], {forged.id: bytes(64)}),
+        spot.encode_delta([as_spot], {as_spot.id: spot_sig}),  # signed with spot's own key
+        spot.encode_delta([moved], {moved.id: real_sig}),  # a genuine task, tampered
+        Codec("anymal", SIGNED_RING).encode_delta([forged]),  # framed as anymal, by spot
+    ]
+    caplog.set_level(logging.INFO, logger="autonomy.sync")
+    for f in frames:
+        node._receive(f, 1.0)
     assert node.db.snapshot_hash() == h
+    assert node.decode_errors == Counter(forged_creator=6)
+    assert node.db.forged == node.db.rejected == 6
+    assert sum("forged_creator" in r.getMessage() for r in caplog.records) == 6
+    # The genuine task, relayed by spot with anymal's signature, is accepted and kept
+    # (with its signature, so husky can relay it in turn).
+    _accepts(node, spot.encode_delta([genuine], {genuine.id: real_sig}))
+    assert genuine.id in node.db and node.db.signature(genuine.id) == real_sig
+    assert node.db.get(genuine.id).x == 2.0
+
+
+def test_state_changes_stay_frame_authenticated_under_creation_signatures() -> None:
+    """What creation signatures do not cover: a held task's state merges on the frame's
+    MAC alone (claims and completions are relayed by anti-entropy too)."""
+    node = _node(SIGNED_RING)
+    mine = next(iter(node.db.tasks))
+    assert node.db.signature(mine.id) is not None  # husky signed its own creation
+    done = mine.copy()
+    done.stage, done.owner, done.version = Stage.DONE, "spot", 50
+    _accepts(node, Codec("spot", SIGNED_RING).encode_delta([done]))
+    assert node.db.get(mine.id).stage == Stage.DONE and node.decode_errors == Counter()
+
+
+def test_unsigned_ring_accepts_unsigned_creations_as_before() -> None:
+    node = _node()  # HMAC keyring without creation keys: today's behaviour
+    forged = Task("anymal:99", "exploration", 0.0, 0.0, "anymal", version=1)
+    _accepts(node, Codec("spot", RING).encode_delta([forged]))
+    assert forged.id in node.db
 
 
 # ---------------------------------------------------------------------- intruder
