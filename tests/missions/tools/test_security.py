@@ -371,3 +371,34 @@ def test_intruder_changes_nothing_and_every_frame_is_rejected(
         assert {"signature", "unknown_sender", "replay", "own_sender", "truncated",
                 "oversized"} <= set(b.node.decode_errors)
     assert sum(intr.sent.values()) == sum(intr.sent_to.values())
+
+
+# ---------------------------------------------------------------------- scenario keys
+def test_scenario_keys_from_dir_seed_or_none(tmp_path, capsys: pytest.CaptureFixture) -> None:
+    from missions import build
+    from missions.cli import main
+    from missions.scenario import ScenarioError, load_scenario
+
+    ids = TEAM
+    plain = build.keyring(load_scenario("esric"), ids)
+    assert plain is not None and plain.frames and plain.creators is None  # as before
+    scn = load_scenario("esric", ["security.sign_creations=true"])
+    derived = build.keyring(scn, ids)
+    assert derived is not None and derived.frames and derived.creators is not None
+    assert derived.creators.public_raw("mc") == derive_keys(scn.seed, ["mc"]).public_raw("mc")
+    no_macs = build.keyring(load_scenario("esric", ["security.keyring={}",
+                                                    "security.sign_creations=true"]), ids)
+    assert no_macs is not None and not no_macs.frames and Codec("a", no_macs).keyring is None
+    assert main(["keygen", "--out", str(tmp_path / "k"), "--team", ",".join(ids)]) == 0
+    loaded = build.keyring(load_scenario("esric", [f"security.keys_dir={tmp_path / 'k'}"]),
+                           ids)
+    assert loaded is not None and loaded.creators is not None
+    assert loaded.creators.writers == sorted(ids) and all(map(loaded.creators.can_sign, ids))
+    assert main(["keygen", "--out", str(tmp_path / "k")]) == 2  # exists: no overwrite
+    assert "spot.key: exists" in capsys.readouterr().err
+    (tmp_path / "k" / "husky.key").write_bytes(b"not a key")
+    with pytest.raises(ScenarioError, match=r"security\.keys_dir: .*husky\.key: corrupt"):
+        build.keyring(load_scenario("esric", [f"security.keys_dir={tmp_path / 'k'}"]), ids)
+    (tmp_path / "k" / "husky.key").unlink()
+    with pytest.raises(ScenarioError, match=r"husky\.key: key file not found"):
+        build.keyring(load_scenario("esric", [f"security.keys_dir={tmp_path / 'k'}"]), ids)
