@@ -139,8 +139,15 @@ def add_subcommands(sub) -> None:
     r.add_argument("--out", default="out/run", help="output directory")
     r.add_argument("--no-record", action="store_true", help="skip the Rerun recording")
     r.add_argument("--quiet", action="store_true", help="no progress line or table")
+    r.add_argument("--transport", choices=["inprocess", "zenoh"], default="inprocess",
+                   help="where the robots' autonomy runs: in this process, or one process per "
+                        "robot over zenoh (needs fieldsim[zenoh])")
     _add_run_options(r)
     r.set_defaults(fn=cmd_run)
+
+    from missions.agent_process import add_parser as add_agent_parser
+
+    add_agent_parser(sub)
 
     c = sub.add_parser("compare", help="run planners side by side over seeds")
     c.add_argument("mission")
@@ -311,10 +318,15 @@ def _write_json(path: Path, obj) -> None:
 def cmd_run(args: argparse.Namespace) -> int:
     from missions.runner import RunOptions, run_scenario
 
+    if args.transport == "zenoh":
+        from missions.remote import import_zenoh
+
+        import_zenoh()  # one line telling how to install it, before building anything
     scn = _load(args.mission, args.set, args.seed)
     opts = RunOptions(
         planner=args.planner, duration_s=args.duration, stop_at_coverage=args.stop_at_coverage,
         record=not args.no_record, out_dir=Path(args.out), progress=not args.quiet,
+        transport=args.transport,
     )
     summary = run_scenario(scn, opts)
     if not args.quiet:

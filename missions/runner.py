@@ -89,6 +89,10 @@ class RunOptions:
         out_dir: Where ``summary.json`` and ``recording.rrd`` go (None: nowhere).
         progress: Show a progress line on stderr.
         explore_only: Frontier exploration only (no science, no rock tasks).
+        transport: Where the robots' autonomy runs: ``inprocess``, or ``zenoh`` (one
+            process per robot, :mod:`missions.remote`).
+        spawn: Also stream the recording to a spawned Rerun viewer while it runs.
+        serve_web: Also serve it live to Rerun's web viewer (for a headless machine).
     """
 
     planner: str | None = None
@@ -98,6 +102,9 @@ class RunOptions:
     out_dir: Path | None = None
     progress: bool = False
     explore_only: bool = False
+    transport: str = "inprocess"
+    spawn: bool = False
+    serve_web: bool = False
 
 
 @dataclass
@@ -165,13 +172,17 @@ class Mission:
             self.rec = Recorder(
                 Path(opt.out_dir) / "recording.rrd.partial",
                 recording_id=f"{scn.name}-{self.planner}-seed{scn.seed}",
-                blueprint=mission_blueprint(),
+                blueprint=mission_blueprint([r.name for r in self.robots]),
+                spawn=opt.spawn, serve_web=opt.serve_web,
             )
+            if self.rec.live_url:
+                log.warning("recording live at %s", self.rec.live_url)
             self.recording = RecordingContext(
                 self.rec, self.scene, world, [r.sim for r in self.robots], self.ledgers,
                 self.coverage, self.mc, self.science, self.events,
                 pull_tasks=lambda: self._pull_all(ReportRequest(tasks=True), alive_only=False),
                 pull_maps=lambda: self._pull_all(ReportRequest(maps=True), alive_only=False),
+                pull=lambda req: {r.name: self._pull(r, req) for r in self.robots},
             )
         self._register_jobs()
 
@@ -213,19 +224,34 @@ class Mission:
         self.robots: list[_Robot] = []
         self.ledgers: dict[str, AgentLedger] = {}
         self.configs = {}
+        make_agent = self._agent_factory()
         for entry, handle in zip(scn.team, self.scene.robots, strict=True):
             acfg = build.agent_config(scn, entry, handle.capabilities, planner=self.planner,
                                       world=self.world, arena=self.arena, base=self.base,
                                       explore_only=self.opt.explore_only)
             self.configs[entry.name] = acfg
             transport = self.net.add_node(entry.name, (entry.start.x, entry.start.y))
-            agent = RobotAgent(acfg, transport, self.keyring, set(self.keys_ids), self.coordinator)
+            agent = make_agent(entry.name, acfg, transport)
             sim = RobotSim(entry.name, entry.kind, self.scene, self.world,
                            build.lidar_pattern(entry.lidar), entry.battery_start,
                            stream(scn.seed, "lidar", entry.name), self.instruments, self.camera,
                            scn.mapping.range_m, self.base, self.sensing)
             ledger = self.ledgers[entry.name] = AgentLedger(entry.name, explorer=acfg.explorer)
             self.robots.append(_Robot(entry.name, sim, agent, ledger))
+
+    def _agent_factory(self):
+        """``(name, config, transport) -> agent``: a RobotAgent here, or the proxy of one in
+        its own process (``RunOptions.transport == "zenoh"``, :mod:`missions.remote`)."""
+        self.fleet = None
+        if self.opt.transport == "zenoh":
+            from missions.remote import Fleet
+
+            self.fleet = Fleet(self)
+            return self.fleet.agent
+        if self.opt.transport != "inprocess":
+            raise ScenarioError(f"transport: expected inprocess or zenoh, got {self.opt.transport!r}")
+        return lambda _name, acfg, tr: RobotAgent(acfg, tr, self.keyring, set(self.keys_ids),
+                                                  self.coordinator)
 
     def _build_mission_control(self) -> None:
         scn = self.scn
@@ -438,6 +464,17 @@ class Mission:
 
     def run(self) -> dict:
         """Run the mission to its end (or to the coverage stop) and return the summary."""
+        if self.fleet is None:
+            return self._run()
+        try:  # the agents' processes end on every way out (errors, Ctrl-C) too
+            self.fleet.start()
+            summary = self._run()
+            summary["transport"] = self.fleet.summary()
+            return summary
+        finally:
+            self.fleet.close()
+
+    def _run(self) -> dict:
         if self.rec is not None:
             self.rec.log_world(self.world)
             self.rec.log_robot_geometry(self.scene)
