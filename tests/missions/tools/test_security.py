@@ -402,3 +402,21 @@ def test_scenario_keys_from_dir_seed_or_none(tmp_path, capsys: pytest.CaptureFix
     (tmp_path / "k" / "husky.key").unlink()
     with pytest.raises(ScenarioError, match=r"husky\.key: key file not found"):
         build.keyring(load_scenario("esric", [f"security.keys_dir={tmp_path / 'k'}"]), ids)
+
+
+@pytest.mark.slow
+def test_esric_with_signed_creations_rejects_nothing(tmp_path) -> None:
+    """ESRIC, 60 s, creations signed with seed-derived keys: every replica's tasks carry
+    their creator's valid signature, and no genuine creation was rejected."""
+    from missions.runner import Mission, RunOptions
+    from missions.scenario import load_scenario
+
+    scn = load_scenario("esric", ["security.sign_creations=true", "seed=1"])
+    m = Mission(scn, RunOptions(duration_s=60.0, record=False, out_dir=tmp_path))
+    s = m.run()
+    keys = derive_keys(1, TEAM)
+    assert sum(s["tasks"]["created"].values()) > 20
+    assert m.mc.decode_errors["forged_creator"] == m.mc.db.forged == 0
+    assert all(led.rejected.get("forged_creator", 0) == 0 for led in m.ledgers.values())
+    assert len(m.mc.db) > 20
+    assert all(keys.verify_task(t, m.mc.db.signature(t.id)) for t in m.mc.db.tasks)
