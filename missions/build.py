@@ -86,30 +86,37 @@ def blackout_windows(scn: Scenario, duration: float) -> list[tuple[float, float]
     return sorted(out)
 
 
-def creator_keys(scn: Scenario, ids: list[str]) -> CreatorKeys | None:
+def creator_keys(scn: Scenario, ids: list[str], own: str | None = None) -> CreatorKeys | None:
     """The writers' Ed25519 creation keys: from ``security.keys_dir`` (relative paths from
     the working directory), else derived from the seed when ``security.sign_creations``
-    (not secret: a simulation convenience), else None (creations unsigned)."""
+    (not secret: a simulation convenience), else None (creations unsigned).
+
+    ``own``: a process that runs one writer only (a robot's autonomy process) loads every
+    public key and that writer's private key alone; None: every private key (the whole team
+    simulated in one process).
+    """
     sec = scn.security
     if sec.keys_dir:
         from autonomy.keys import KeyFileError, load_key_dir
 
         try:
-            return load_key_dir(sec.keys_dir, ids)
+            return load_key_dir(sec.keys_dir, ids, None if own is None else [own])
         except KeyFileError as e:
             raise ScenarioError(f"security.keys_dir: {e}") from None
     if sec.sign_creations:
         from autonomy.keys import derive_keys
 
-        return derive_keys(scn.seed, ids)
+        keys = derive_keys(scn.seed, ids)
+        return keys if own is None else keys.for_node(own)
     return None
 
 
-def keyring(scn: Scenario, ids: list[str]) -> Keyring | None:
+def keyring(scn: Scenario, ids: list[str], own: str | None = None) -> Keyring | None:
     """The team's keys: the HMAC keyring of the frame layer and, when the scenario signs
-    creations, the writers' Ed25519 keys (None when the scenario signs nothing)."""
+    creations, the writers' Ed25519 keys (None when the scenario signs nothing); ``own`` as
+    in :func:`creator_keys`."""
     keys = scn.security.keyring
-    creators = creator_keys(scn, ids)
+    creators = creator_keys(scn, ids, own)
     if not keys:
         return None if creators is None else Keyring({}, creators, frames=False)
     missing = [k for k in ids if k not in keys]

@@ -394,6 +394,12 @@ def test_scenario_keys_from_dir_seed_or_none(tmp_path, capsys: pytest.CaptureFix
                            ids)
     assert loaded is not None and loaded.creators is not None
     assert loaded.creators.writers == sorted(ids) and all(map(loaded.creators.can_sign, ids))
+    (tmp_path / "k" / "anymal.key").rename(tmp_path / "anymal.key")  # not on spot's disk
+    one = build.keyring(load_scenario("esric", [f"security.keys_dir={tmp_path / 'k'}"]), ids,
+                        own="spot")
+    assert one is not None and one.creators is not None and one.creators.can_sign("spot")
+    assert not one.creators.can_sign("anymal") and one.creators.writers == sorted(ids)
+    (tmp_path / "anymal.key").rename(tmp_path / "k" / "anymal.key")
     assert main(["keygen", "--out", str(tmp_path / "k")]) == 2  # exists: no overwrite
     assert "spot.key: exists" in capsys.readouterr().err
     (tmp_path / "k" / "husky.key").write_bytes(b"not a key")
