@@ -26,6 +26,7 @@ import numpy as np
 
 from autonomy.frontiers import FrontierConfig, find_targets
 from autonomy.mapping import GridMap
+from autonomy.registry import Registry
 from autonomy.rocks import RockConfig, RockTracker
 from autonomy.tasks import Stage, Task
 
@@ -151,48 +152,33 @@ class DenseGroundSamples(TaskSource):
 # ---------------------------------------------------------------------- registry
 
 
-_SOURCES: dict[str, type[TaskSource]] = {}
-_BUILTIN: set[str] = set()
+_SOURCES: Registry[type[TaskSource]] = Registry(
+    "task source", lambda c: isinstance(c, type) and issubclass(c, TaskSource), "a TaskSource subclass")
 
 
 def register_task_source(name: str, cls: type[TaskSource], *, builtin: bool = False) -> type[TaskSource]:
     """Register a task source class under ``name`` (idempotent for the same class)."""
-    if not isinstance(name, str) or not name:
-        raise ValueError(f"task source name must be a non-empty string, got {name!r}")
-    if not (isinstance(cls, type) and issubclass(cls, TaskSource)):
-        raise TypeError(f"task source {name!r} must be a TaskSource subclass, got {cls!r}")
-    old = _SOURCES.get(name)
-    if old is not None and old is not cls:
-        raise ValueError(f"task source {name!r} already registered as {old.__qualname__}")
-    _SOURCES[name] = cls
-    if builtin:
-        _BUILTIN.add(name)
-    return cls
+    return _SOURCES.register(name, cls, builtin=builtin)
 
 
 def unregister_task_source(name: str) -> None:
     """Remove a task source added at run time (for tests); those that ship stay."""
-    if name in _BUILTIN:
-        raise ValueError(f"task source {name!r} ships with fieldsim and cannot be unregistered")
-    task_source_class(name)
-    del _SOURCES[name]
+    _SOURCES.unregister(name)
 
 
 def task_source_names() -> list[str]:
     """Registered task sources, sorted."""
-    return sorted(_SOURCES)
+    return _SOURCES.names()
 
 
 def task_source_class(name: str) -> type[TaskSource]:
     """The class registered as ``name``.
 
     Raises:
-        ValueError: For an unknown name; the message lists the registered ones.
+        UnknownPartError: For an unknown name (a ``ValueError``); the message lists the
+            registered ones.
     """
-    try:
-        return _SOURCES[name]
-    except KeyError:
-        raise ValueError(f"unknown task source {name!r}; known: {task_source_names()}") from None
+    return _SOURCES.get(name)
 
 
 def make_task_source(name: str, **kwargs: Any) -> TaskSource:

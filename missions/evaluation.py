@@ -22,6 +22,7 @@ import numpy as np
 
 from autonomy.mapping import GridSpec
 from autonomy.mapshare import coverage_fraction
+from autonomy.registry import Registry
 from autonomy.science import DepositMapper
 from autonomy.tasks import Stage, Task
 from missions.ledger import AgentLedger
@@ -145,32 +146,32 @@ def deposit_from_samples(science: tuple[tuple[float, float], float, float],
 
 
 Term = Callable[[RunRecord], dict]
-_TERMS: dict[str, Term] = {}
+_TERMS: Registry[Term] = Registry("evaluation term", callable, "a function of a RunRecord",
+                                  ordered=True)
 
 
-def register_term(name: str, fn: Term) -> None:
+def register_term(name: str, fn: Term, *, builtin: bool = False) -> None:
     """Register an evaluation term: ``fn(record) -> dict`` becomes ``summary[name]``."""
-    _TERMS[name] = fn
+    _TERMS.register(name, fn, builtin=builtin)
+
+
+def unregister_term(name: str) -> None:
+    """Remove a term added at run time (tests); those that ship stay."""
+    _TERMS.unregister(name)
 
 
 def term_names() -> list[str]:
-    """Registered evaluation terms."""
-    return list(_TERMS)
+    """Registered evaluation terms, in registration order."""
+    return _TERMS.names()
 
 
 def evaluate(record: RunRecord, names: list[str]) -> dict[str, dict]:
     """The named terms' sections, in order.
 
     Raises:
-        KeyError: An unknown term; the message lists what exists.
+        UnknownPartError: An unknown term; the message lists what exists.
     """
-    out = {}
-    for n in names:
-        fn = _TERMS.get(n)
-        if fn is None:
-            raise KeyError(f"unknown evaluation term {n!r}; expected one of: {', '.join(term_names())}")
-        out[n] = fn(record)
-    return out
+    return {n: _TERMS.get(n)(record) for n in names}
 
 
 # ---------------------------------------------------------------------- the terms
@@ -299,9 +300,9 @@ def reliability_term(rec: RunRecord) -> dict:
     return rec.reliability
 
 
-register_term("coverage", coverage_term)
-register_term("robots", robots_term)
-register_term("tasks", tasks_term)
-register_term("science", science_term)
-register_term("comms", comms_term)
-register_term("reliability", reliability_term)
+register_term("coverage", coverage_term, builtin=True)
+register_term("robots", robots_term, builtin=True)
+register_term("tasks", tasks_term, builtin=True)
+register_term("science", science_term, builtin=True)
+register_term("comms", comms_term, builtin=True)
+register_term("reliability", reliability_term, builtin=True)

@@ -31,6 +31,7 @@ from autonomy.messages import (
     Result,
 )
 from autonomy.navigator import NavStatus
+from autonomy.registry import Registry
 from autonomy.tasks import Task
 
 if TYPE_CHECKING:
@@ -365,48 +366,33 @@ class Execution:
 # ---------------------------------------------------------------------- registry
 
 
-_BEHAVIOURS: dict[str, type[Behaviour]] = {}
-_BUILTIN: set[str] = set()
+_BEHAVIOURS: Registry[type[Behaviour]] = Registry(
+    "behaviour", lambda c: isinstance(c, type) and issubclass(c, Behaviour), "a Behaviour subclass")
 
 
 def register_behaviour(name: str, cls: type[Behaviour], *, builtin: bool = False) -> type[Behaviour]:
     """Register a behaviour class under ``name`` (idempotent for the same class)."""
-    if not isinstance(name, str) or not name:
-        raise ValueError(f"behaviour name must be a non-empty string, got {name!r}")
-    if not (isinstance(cls, type) and issubclass(cls, Behaviour)):
-        raise TypeError(f"behaviour {name!r} must be a Behaviour subclass, got {cls!r}")
-    old = _BEHAVIOURS.get(name)
-    if old is not None and old is not cls:
-        raise ValueError(f"behaviour {name!r} already registered as {old.__qualname__}")
-    _BEHAVIOURS[name] = cls
-    if builtin:
-        _BUILTIN.add(name)
-    return cls
+    return _BEHAVIOURS.register(name, cls, builtin=builtin)
 
 
 def unregister_behaviour(name: str) -> None:
     """Remove a behaviour added at run time (for tests); those that ship stay."""
-    if name in _BUILTIN:
-        raise ValueError(f"behaviour {name!r} ships with fieldsim and cannot be unregistered")
-    behaviour_class(name)
-    del _BEHAVIOURS[name]
+    _BEHAVIOURS.unregister(name)
 
 
 def behaviour_names() -> list[str]:
     """Registered behaviours, sorted."""
-    return sorted(_BEHAVIOURS)
+    return _BEHAVIOURS.names()
 
 
 def behaviour_class(name: str) -> type[Behaviour]:
     """The class registered as ``name``.
 
     Raises:
-        ValueError: For an unknown name; the message lists the registered ones.
+        UnknownPartError: For an unknown name (a ``ValueError``); the message lists the
+            registered ones.
     """
-    try:
-        return _BEHAVIOURS[name]
-    except KeyError:
-        raise ValueError(f"unknown behaviour {name!r}; known: {behaviour_names()}") from None
+    return _BEHAVIOURS.get(name)
 
 
 def make_behaviour(name: str, **kwargs: Any) -> Behaviour:

@@ -107,13 +107,13 @@ def test_every_behaviour_builds_steps_for_a_task_of_its_kind(kind: str) -> None:
 
 
 def test_unknown_names_list_what_exists() -> None:
-    with pytest.raises(ValueError, match="unknown behaviour 'hover'.*'explore'.*'visit'"):
+    with pytest.raises(ValueError, match="unknown behaviour 'hover'; expected one of: .*explore.*visit"):
         make_behaviour("hover")
-    with pytest.raises(ValueError, match="unknown task source 'craters'.*'frontiers'"):
+    with pytest.raises(ValueError, match="unknown task source 'craters'; expected one of: .*frontiers"):
         make_task_source("craters")
-    with pytest.raises(ValueError, match="unknown behaviour 'hover'.*'context_image'"):
+    with pytest.raises(ValueError, match="unknown behaviour 'hover'.*context_image"):
         _agent(behaviours={"exploration": "hover"})
-    with pytest.raises(ValueError, match="unknown task source 'craters'.*'rock_candidates'"):
+    with pytest.raises(ValueError, match="unknown task source 'craters'.*rock_candidates"):
         _agent(task_sources=("frontiers", "craters"))
     with pytest.raises(ValueError, match="ships with fieldsim"):
         unregister_behaviour("visit")

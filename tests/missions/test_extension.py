@@ -115,7 +115,7 @@ def extended():
         unregister_behaviour("survey_stop")
         unregister_kind("survey")
         control._MC_SOURCES.pop("survey_markers", None)
-        evaluation._TERMS.pop("survey", None)
+        evaluation.unregister_term("survey")
 
 
 def _scenario() -> Scenario:
