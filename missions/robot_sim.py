@@ -232,9 +232,10 @@ class RobotSim:
         results = {}
         if not scans:
             results, self.results = self.results, {}
-        return Observation(t, float(pos[0]), float(pos[1]), h.yaw(d), float(math.hypot(v[0], v[1])),
-                           self.battery.charge, self.health.health, pts, origin, arm_ok, results,
-                           self.movers)
+        return Observation(now=t, x=float(pos[0]), y=float(pos[1]), yaw=h.yaw(d),
+                           speed=float(math.hypot(v[0], v[1])), battery=self.battery.charge,
+                           health=self.health.health, scan_points=pts, sensor_origin=origin,
+                           arm_reached=arm_ok, results=results, movers=self.movers)
 
     def apply(self, cmd: Command) -> None:
         """Hand a command to the body: the velocity goal, the arm, the instruments."""
