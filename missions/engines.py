@@ -27,6 +27,7 @@ import sys
 import time
 import traceback
 import uuid
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -73,7 +74,7 @@ def call(fn: Callable[..., Any], args: tuple) -> tuple[Any, str | None, str | No
     t0 = time.perf_counter()
     try:
         value = fn(*args)
-    except Exception as exc:  # noqa: BLE001 - a failed run is a result, not a crash of the batch
+    except (Exception, SystemExit) as exc:  # a failed run is a result, not the batch's end
         first = str(exc).strip().splitlines()
         err = f"{type(exc).__name__}: {first[0] if first else ''}".rstrip(": ")
         return None, err, traceback.format_exc(limit=20), round(time.perf_counter() - t0, 2)
@@ -186,10 +187,14 @@ class DaskEngine(Engine):
             if address:
                 self.client = distributed.Client(address, timeout="10s")
             else:
-                self.cluster = distributed.LocalCluster(
-                    n_workers=self.workers, threads_per_worker=1, processes=True,
-                    dashboard_address=None, silence_logs=40,  # logging.ERROR
-                )
+                with warnings.catch_warnings():
+                    # Its HTTP server moves to a free port when 8787 is taken (another
+                    # cluster, another sweep): harmless, and no dashboard is served.
+                    warnings.filterwarnings("ignore", message="Port .* is already in use")
+                    self.cluster = distributed.LocalCluster(
+                        n_workers=self.workers, threads_per_worker=1, processes=True,
+                        dashboard_address=None, silence_logs=40,  # logging.ERROR
+                    )
                 self.client = distributed.Client(self.cluster)
         except (OSError, TimeoutError) as exc:
             self.close()

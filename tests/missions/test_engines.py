@@ -27,13 +27,14 @@ def _sweep(tmp_path, name: str, *extra: str) -> tuple[int, dict]:
 def _jobs() -> list[Job]:
     # Standard-library functions: importable by any worker, whatever its start method.
     return [Job(("a", 1), math.sqrt, (16.0,)), Job(("a", 2), math.sqrt, (-1.0,)),
-            Job(("b", 1), int, ("12",))]
+            Job(("b", 1), int, ("12",)), Job(("b", 2), sys.exit, ("bye",))]
 
 
 def _check(outcomes) -> None:
-    assert [o.key for o in outcomes] == [("a", 1), ("a", 2), ("b", 1)]  # the jobs' order
-    assert [o.value for o in outcomes] == [4.0, None, 12]
-    assert [o.error for o in outcomes] == [None, "ValueError: math domain error", None]
+    assert [o.key for o in outcomes] == [("a", 1), ("a", 2), ("b", 1), ("b", 2)]  # jobs' order
+    assert [o.value for o in outcomes] == [4.0, None, 12, None]
+    assert [o.error for o in outcomes] == [None, "ValueError: math domain error", None,
+                                           "SystemExit: bye"]
     assert "Traceback" in outcomes[1].traceback
 
 
@@ -42,8 +43,8 @@ def test_local_engine_reports_a_failed_job_and_goes_on() -> None:
     with make_engine("local", workers=2) as eng:
         out = eng.run(_jobs(), lambda o, done, total: seen.append((o.key, done, total)))
     _check(out)
-    assert sorted(k for k, _, _ in seen) == [("a", 1), ("a", 2), ("b", 1)]
-    assert sorted(d for _, d, _ in seen) == [1, 2, 3] and {t for *_, t in seen} == {3}
+    assert sorted(k for k, _, _ in seen) == [("a", 1), ("a", 2), ("b", 1), ("b", 2)]
+    assert sorted(d for _, d, _ in seen) == [1, 2, 3, 4] and {t for *_, t in seen} == {4}
 
 
 def test_local_engine_reports_a_dead_worker() -> None:
