@@ -53,6 +53,7 @@ import numpy as np
 
 from autonomy.codec import Codec, DecodeError, Keyring, MsgType
 from autonomy.messages import AgentReport, Command, Observation, ReportRequest
+from autonomy.tasks import Stage
 
 log = logging.getLogger(__name__)
 
@@ -358,8 +359,15 @@ class RemoteAgent:
 
     # ------------------------------------------------------------------ presence
 
+    @property
+    def answering(self) -> bool:
+        """Whether the agent's process is there (False: a silent robot, until it rejoins)."""
+        return self.presence.present
+
     def joined(self, lives: int) -> None:
         """A (new) agent process said hello and got the counters: it serves from now on."""
+        # What reached the node while no process listened is gone with it.
+        self.dropped_frames += len(self.transport.receive())
         self.presence.joined = self.presence.present = True
         self.presence.seen_alive = False
         self.presence.lives = lives
@@ -709,8 +717,17 @@ class Fleet:
         t = m.runner.time
         self.lost_events.append((t, name))
         m._log(t, "fault", f"{name}: autonomy process lost; restart: {' '.join(self.command(name)[2:])}")
-        led = m.ledgers[name]
-        m.checker.record_death(t, name, list(led.tasks))
+        robot = next(r for r in m.robots if r.name == name)
+        robot.sim.apply(Command())  # the body stands still
+        # Its claims as the team knows them (fresh replicas of the others) and as its last
+        # report said; the checker then times their takeover, as for a killed robot.
+        live = {k: v for k, v in m._replicas().items() if k != name}
+        own = {tk.id: tk for tk in m.ledgers[name].tasks}
+        for tasks in live.values():
+            for tk in tasks:
+                if tk.stage == Stage.LIVE and tk.owner == name:
+                    own.setdefault(tk.id, tk)
+        m.checker.record_death(t, name, list(own.values()), live=live)
         m.checker.forget(name, wiped=True)
 
     def _ask(self, name: str, data: bytes, timeout: float) -> bytes | None:

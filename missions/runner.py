@@ -118,7 +118,8 @@ class _Robot:
 
     @property
     def alive(self) -> bool:
-        return self.sim.alive
+        # A remote agent whose process is gone is a silent robot until it rejoins.
+        return self.sim.alive and getattr(self.agent, "answering", True)
 
 
 class Mission:
@@ -183,6 +184,7 @@ class Mission:
                 pull_tasks=lambda: self._pull_all(ReportRequest(tasks=True), alive_only=False),
                 pull_maps=lambda: self._pull_all(ReportRequest(maps=True), alive_only=False),
                 pull=lambda req: {r.name: self._pull(r, req) for r in self.robots},
+                end_s=self.duration,
             )
         self._register_jobs()
 
