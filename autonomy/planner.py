@@ -81,7 +81,7 @@ class CandidateTerms:
     """Depth-1 candidates of a plan with their weighted utility terms (for logging only).
 
     The path term uses the straight-line length (the filter's bound), so no path query is
-    made for them; ``bid`` is the reference Eq. 2 subtracts (others' best bid or floor).
+    made for them; ``bid`` is the best fresh bid of another robot on each (−inf: none).
     """
 
     task_ids: tuple[str, ...]
@@ -251,7 +251,7 @@ def select_plan(ctx: PlanContext, c: _Cands, depth: int, path: PathCostProvider,
             bonus[cur_i] = hysteresis
         idx_all = np.flatnonzero(alive)
         if d == 0 and m:
-            plan.candidates = _candidate_terms(prof, c, s, db.ids())
+            plan.candidates = _candidate_terms(prof, c, s, db.ids(), ctx.others_max)
         if d == 0 and ctx.locked and cur_i >= 0:
             idx_all = np.array([cur_i])
         if len(idx_all) == 0:
@@ -301,10 +301,12 @@ def select_plan(ctx: PlanContext, c: _Cands, depth: int, path: PathCostProvider,
     return plan
 
 
-def _candidate_terms(prof: RobotProfile, c: _Cands, s: EstState, ids: list[str]) -> CandidateTerms:
+def _candidate_terms(prof: RobotProfile, c: _Cands, s: EstState, ids: list[str],
+                     others_max: np.ndarray | None) -> CandidateTerms:
     """Terms of every candidate at state ``s`` over straight-line paths (logging only)."""
     t = utility(prof.weights, c.type_u, _euclid(s, c.pos), s.battery, c.base_dist, s.health)
-    return CandidateTerms(tuple(ids[int(i)] for i in c.slot), c.pos.copy(), t, c.ref.copy())
+    bid = np.full(len(c.slot), NEG) if others_max is None else others_max[c.slot].astype(float)
+    return CandidateTerms(tuple(ids[int(i)] for i in c.slot), c.pos.copy(), t, bid)
 
 
 def _bound(prof: RobotProfile, c: _Cands, idx: np.ndarray, s: EstState, per_m: float,

@@ -114,6 +114,10 @@ class MissionControl:
         self.grid_points = np.zeros((0, 2))
         #: Science results received (rock compositions, ground samples).
         self.results: list[dict] = []
+        #: When a list (the recording sets one), the context images as received after the
+        #: link — ``("image", t, task id, robot, image bytes)`` — and the operators'
+        #: verdicts — ``("verdict", t, task id, operator, analyse, truth)``; the reader drains it.
+        self.image_hook: list[tuple] | None = None
         for s in sources:
             s.start(self)
 
@@ -189,11 +193,16 @@ class OperatorReview:
                          float(head.get("size", 0.0)), src, len(payload) - 2 - n)
         if mc.desk.submit(t, cand):
             mc.log(t, "operator", f"mc received a context image of {cand.task_id} from {src}")
+            if mc.image_hook is not None:
+                mc.image_hook.append(("image", t, cand.task_id, src, bytes(payload[2 + n:])))
         return True
 
     def tick(self, mc: MissionControl, t: float) -> None:
         for dec in mc.desk.poll(t):
             verdict = "analyse" if dec.analyse else "skip"
+            if mc.image_hook is not None:
+                mc.image_hook.append(("verdict", t, dec.candidate.task_id, dec.operator,
+                                      bool(dec.analyse), bool(dec.truth)))
             mc.log(t, "operator", f"operator {dec.operator} on {dec.candidate.task_id}: {verdict} "
                    f"(truth: {'science rock' if dec.truth else 'not of interest'})")
             if dec.analyse:

@@ -8,6 +8,8 @@ are logged once. Time is sim time on the ``sim_time`` timeline.
 
 from __future__ import annotations
 
+import struct
+import zlib
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -52,6 +54,89 @@ def robot_color(name_or_kind: str) -> tuple[int, int, int]:
     return tuple(registry.capabilities(max(kinds, key=len)).color)
 
 
+# ---------------------------------------------------------------------- pictures
+
+
+def encode_png(img: np.ndarray, level: int = 6) -> bytes:
+    """A PNG of a uint8 image: (H, W) grey, (H, W, 3) RGB or (H, W, 4) RGBA.
+
+    Written with numpy and zlib (each row Sub-filtered, which suits maps and plots): a map
+    of 260 x 260 cells is a few kB instead of 200 kB raw.
+    """
+    a = np.ascontiguousarray(img, dtype=np.uint8)
+    if a.ndim == 2:
+        a = a[:, :, None]
+    h, w, ch = a.shape
+    color_type = {1: 0, 3: 2, 4: 6}[ch]
+    rows = a.reshape(h, w * ch).astype(np.int16)
+    filt = rows.copy()
+    filt[:, ch:] = rows[:, ch:] - rows[:, :-ch]
+    raw = np.empty((h, w * ch + 1), np.uint8)
+    raw[:, 0] = 1  # Sub
+    raw[:, 1:] = (filt & 0xFF).astype(np.uint8)
+
+    def chunk(tag: bytes, data: bytes) -> bytes:
+        return struct.pack("!I", len(data)) + tag + data + struct.pack("!I", zlib.crc32(tag + data) & 0xFFFFFFFF)
+
+    head = struct.pack("!IIBBBBB", w, h, 8, color_type, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", head)
+            + chunk(b"IDAT", zlib.compress(raw.tobytes(), level)) + chunk(b"IEND", b""))
+
+
+#: Colour maps as anchor colours (evenly spaced over [0, 1]); :func:`colorize` interpolates.
+COLORMAPS: dict[str, np.ndarray] = {
+    "viridis": np.array([(68, 1, 84), (59, 82, 139), (33, 145, 140), (94, 201, 98), (253, 231, 37)], float),
+    "terrain": np.array([(40, 60, 120), (60, 140, 120), (150, 170, 90), (190, 160, 110), (245, 240, 230)], float),
+    "inferno": np.array([(0, 0, 4), (87, 16, 110), (188, 55, 84), (249, 142, 9), (252, 255, 164)], float),
+    "diverging": np.array([(59, 76, 192), (141, 176, 254), (221, 221, 221), (244, 154, 123), (180, 4, 38)], float),
+}
+
+
+def colorize(values: np.ndarray, cmap: str = "viridis", lo: float | None = None,
+             hi: float | None = None, nan_color=(30, 30, 30)) -> np.ndarray:
+    """RGB uint8 colours of ``values`` over ``[lo, hi]`` (default: their finite range)."""
+    v = np.asarray(values, float)
+    fin = np.isfinite(v)
+    if lo is None:
+        lo = float(v[fin].min()) if fin.any() else 0.0
+    if hi is None:
+        hi = float(v[fin].max()) if fin.any() else 1.0
+    x = np.clip((np.where(fin, v, lo) - lo) / max(hi - lo, 1e-9), 0.0, 1.0)
+    anchors = COLORMAPS[cmap]
+    pos = x * (len(anchors) - 1)
+    i = np.minimum(pos.astype(int), len(anchors) - 2)
+    f = (pos - i)[..., None]
+    rgb = anchors[i] * (1 - f) + anchors[i + 1] * f
+    rgb[~fin] = nan_color
+    return rgb.astype(np.uint8)
+
+
+@dataclass(frozen=True)
+class MapFrame:
+    """The pixel frame of the top-down 2-D map views: one pixel per map cell, north up.
+
+    Attributes:
+        origin: World (x, y) of the grid's lower-left corner.
+        resolution: Cell size (m).
+        shape: (ny, nx) cells.
+    """
+
+    origin: tuple[float, float]
+    resolution: float
+    shape: tuple[int, int]
+
+    def px(self, xy: np.ndarray) -> np.ndarray:
+        """World (N, 2) points as pixel coordinates of the map images."""
+        xy = np.asarray(xy, float).reshape(-1, 2)
+        return np.column_stack([(xy[:, 0] - self.origin[0]) / self.resolution,
+                                self.shape[0] - (xy[:, 1] - self.origin[1]) / self.resolution]
+                               ).astype(np.float32)
+
+    def image(self, grid: np.ndarray) -> np.ndarray:
+        """A grid (rows = y) as image rows (north up)."""
+        return np.ascontiguousarray(grid[::-1])
+
+
 @dataclass
 class _Series:
     times: list[float] = field(default_factory=list)
@@ -75,22 +160,61 @@ class Recorder:
         application_id: str = "fieldsim",
         recording_id: str | None = None,
         blueprint: rrb.Blueprint | None = None,
-        flush_every: float = 10.0,
+        flush_every: float = 300.0,
+        spawn: bool = False,
+        serve_web: bool = False,
     ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.rec = rr.RecordingStream(application_id, recording_id=recording_id)
-        self.rec.save(str(self.path), default_blueprint=blueprint or default_blueprint())
-        self.flush_every = flush_every
+        # Rows of one entity logged within ``flush_tick`` (wall time) go into one chunk: a
+        # chunk costs ~2 kB of framing and schema in the file, so logging row by row made
+        # the file 3x its data (``rerun rrd stats`` warned of 25x too many chunks). Live, a
+        # viewer should see data within a second.
+        tick = 1.0 if (spawn or serve_web) else 20.0
+        self.rec = rr.RecordingStream(application_id, recording_id=recording_id,
+                                      batcher_config=rr.ChunkBatcherConfig(
+                                          flush_tick=tick, flush_num_bytes=8 << 20, flush_num_rows=100_000))
+        bp = blueprint or default_blueprint()
+        self.rec.save(str(self.path), default_blueprint=bp)
+        #: Where a live viewer can be found (``--spawn`` / ``--serve-web``), else None.
+        self.live_url: str | None = None
+        if spawn or serve_web:
+            self._go_live(bp, spawn, serve_web)
+        self.flush_every = 10.0 if (spawn or serve_web) else flush_every
         self._last_flush = 0.0
         self._scalars: dict[str, _Series] = defaultdict(_Series)
         self._poses: dict[str, tuple[list[float], list[np.ndarray], list[np.ndarray]]] = {}
         self._pose_bodies: list[tuple[str, int]] = []
         self._trails: dict[str, list[np.ndarray]] = defaultdict(list)
         self.trail_every = 60.0
+        self.trail_step_m = 0.3
         self._last_trail = -1e9
+        #: Non-base bodies' poses are kept every ``limb_every``-th sample (legs and arm
+        #: joints at 2 Hz were a fifth of the file; the base keeps every sample).
+        self.limb_every = 10
+        self._pose_calls = 0
+        self._base_paths: set[str] = set()
+        self.map_frame: MapFrame | None = None
         self.closing = False
         self.closed = False
+
+    def _go_live(self, bp: rrb.Blueprint, spawn: bool, serve_web: bool) -> None:
+        """Stream to a viewer as well as to the file (Rerun 0.41: ``set_sinks`` with a
+        ``FileSink`` plus a ``GrpcSink`` to a spawned native viewer, or a
+        ``GrpcServerSink`` that the web viewer served by ``serve_web_viewer`` connects to)."""
+        sinks: list = [rr.FileSink(str(self.path))]
+        if spawn:
+            rr.spawn(port=9876, connect=False, hide_welcome_screen=True)
+            sinks.append(rr.GrpcSink("rerun+http://127.0.0.1:9876/proxy"))
+            self.live_url = "rerun+http://127.0.0.1:9876/proxy"
+        if serve_web:
+            server = rr.GrpcServerSink(port=9877)
+            sinks.append(server)
+            self.live_url = server.uri
+        self.rec.set_sinks(*sinks, default_blueprint=bp)
+        if serve_web:
+            rr.serve_web_viewer(web_port=9090, open_browser=False, connect_to=self.live_url)
+            self.live_url = f"http://localhost:9090/?url={self.live_url}"
 
     # ------------------------------------------------------------------ static content
 
@@ -157,6 +281,12 @@ class Recorder:
                 path = f"world/robots/{robot.name}/{bname.replace('/', '_')}"
                 self._pose_bodies.append((path, b))
                 self._log_body_geoms(m, b, path, color)
+                if b == robot.body_ids[0]:
+                    self._base_paths.add(path)
+                    # A labelled marker above the base, so a robot is found at any zoom.
+                    self.rec.log(f"{path}/marker", rr.Points3D([(0.0, 0.0, 1.1)], radii=0.3, colors=color,
+                                                               labels=robot.name, show_labels=True),
+                                 static=True)
 
     def _log_body_geoms(self, m: mujoco.MjModel, body: int, path: str, color) -> None:
         boxes, spheres, caps, cyls = [], [], [], []
@@ -234,8 +364,13 @@ class Recorder:
     # ------------------------------------------------------------------ time series
 
     def record_poses(self, t: float, data: mujoco.MjData) -> None:
-        """Buffer every robot body's world pose at sim time ``t``."""
+        """Buffer every robot body's world pose at sim time ``t`` (the bases' at every
+        call, the other bodies' at every ``limb_every``-th)."""
+        limbs = self._pose_calls % self.limb_every == 0
+        self._pose_calls += 1
         for path, b in self._pose_bodies:
+            if not limbs and path not in self._base_paths:
+                continue
             ts, ps, qs = self._poses.setdefault(path, ([], [], []))
             ts.append(t)
             ps.append(data.xpos[b].copy())
@@ -249,8 +384,12 @@ class Recorder:
         s.values.append(float(value))
 
     def trail(self, name: str, point: np.ndarray) -> None:
-        """Append a point to a robot's trajectory (written as a growing line strip)."""
-        self._trails[name].append(np.asarray(point, dtype=np.float32))
+        """Append a point to a robot's trajectory once it moved ``trail_step_m``; written as
+        one segment per ``trail_every`` (the views show them all up to the cursor)."""
+        p = np.asarray(point, dtype=np.float32)
+        pts = self._trails[name]
+        if not pts or float(np.linalg.norm(p[:2] - pts[-1][:2])) >= self.trail_step_m:
+            pts.append(p)
 
     def log(self, path: str, t: float, archetype, static: bool = False) -> None:
         """Log one archetype at sim time ``t`` (for sparse things: maps, paths, events)."""
@@ -259,16 +398,81 @@ class Recorder:
         self.rec.log(path, archetype, static=static)
 
     def points(self, path: str, t: float, xyz: np.ndarray, colors=None, radii: float = 0.03,
-               labels: list[str] | None = None) -> None:
+               labels: list[str] | None = None, class_ids=None, show_labels: bool | None = None) -> None:
         """A point cloud (lidar, tasks, candidates) at sim time ``t``."""
         self.log(path, t, rr.Points3D(np.asarray(xyz, np.float32).reshape(-1, 3), colors=colors,
-                                      radii=radii, labels=labels))
+                                      radii=radii, labels=labels, class_ids=class_ids,
+                                      show_labels=show_labels))
+
+    def series_style(self, path: str, name: str, color) -> None:
+        """A time series' legend name and colour (static, once per series)."""
+        self.rec.log(path, rr.SeriesLines(colors=[color], names=[name], widths=[1.5]), static=True)
 
     def lines(self, path: str, t: float, strips: list[np.ndarray], color=None,
               radius: float = 0.03) -> None:
         """Line strips (planned paths) at sim time ``t``."""
         self.log(path, t, rr.LineStrips3D([np.asarray(s, np.float32) for s in strips],
                                           colors=color, radii=radius))
+
+    def points2d(self, path: str, t: float, xy_px: np.ndarray, colors=None, radii=2.0,
+                 labels: list[str] | str | None = None, class_ids=None, show_labels: bool | None = None,
+                 draw_order: float | None = None, static: bool = False) -> None:
+        """Points in a top-down map view (pixel coordinates of :class:`MapFrame`)."""
+        self.log(path, t, rr.Points2D(np.asarray(xy_px, np.float32).reshape(-1, 2), colors=colors,
+                                      radii=radii, labels=labels, class_ids=class_ids,
+                                      show_labels=show_labels, draw_order=draw_order), static=static)
+
+    def arrows2d(self, path: str, t: float, origins: np.ndarray, vectors: np.ndarray, colors=None,
+                 labels: list[str] | None = None, radii: float = 1.2) -> None:
+        """Arrows in a top-down map view (the chosen plan, in order)."""
+        self.log(path, t, rr.Arrows2D(origins=np.asarray(origins, np.float32).reshape(-1, 2),
+                                      vectors=np.asarray(vectors, np.float32).reshape(-1, 2),
+                                      colors=colors, labels=labels, radii=radii, draw_order=30.0))
+
+    def lines2d(self, path: str, t: float, strips: list[np.ndarray], color=None, radius: float = 0.6,
+                labels: list[str] | None = None, static: bool = False, draw_order: float = 20.0) -> None:
+        """Line strips in a top-down map view."""
+        self.log(path, t, rr.LineStrips2D([np.asarray(s, np.float32) for s in strips], colors=color,
+                                          radii=radius, labels=labels, draw_order=draw_order),
+                 static=static)
+
+    def png(self, path: str, t: float, data: bytes, opacity: float | None = None,
+            draw_order: float | None = None, static: bool = False) -> None:
+        """An encoded PNG (maps drawn by :func:`encode_png`, camera images as taken)."""
+        self.log(path, t, rr.EncodedImage(contents=data, media_type="image/png", opacity=opacity,
+                                          draw_order=draw_order), static=static)
+
+    def camera_image(self, path: str, t: float, blob: bytes) -> bool:
+        """A camera image as the link carries it (:func:`sim.camera.encode_image`), as a PNG;
+        False when the bytes are not such an image."""
+        from sim.camera import decode_image
+
+        try:
+            img = decode_image(blob)
+        except ValueError:
+            return False
+        self.picture(path, t, img)
+        return True
+
+    def picture(self, path: str, t: float, rgb: np.ndarray, **kw) -> None:
+        """A uint8 image, PNG-encoded (see :meth:`png`)."""
+        self.png(path, t, encode_png(rgb), **kw)
+
+    def annotations(self, path: str, classes: list[tuple[int, str, tuple[int, int, int]]]) -> None:
+        """A static annotation context: class id → label and colour (the viewer's legend)."""
+        self.rec.log(path, rr.AnnotationContext([rr.AnnotationInfo(id=i, label=lbl, color=c)
+                                                 for i, lbl, c in classes]), static=True)
+
+    def scale_bar(self, path: str, frame: MapFrame, length_m: float = 10.0) -> None:
+        """A static scale bar of ``length_m`` in the lower-left corner of a map view."""
+        n = length_m / frame.resolution
+        y = frame.shape[0] + 6.0
+        self.lines2d(path, 0.0, [np.array([[0.0, y], [n, y]])], color=(255, 255, 255), radius=1.0,
+                     labels=[f"{length_m:g} m"], static=True, draw_order=50.0)
+
+    def text_doc(self, path: str, t: float, text: str) -> None:
+        """A markdown document (an image's caption and verdict)."""
+        self.log(path, t, rr.TextDocument(text, media_type="text/markdown"))
 
     def grid(self, path: str, t: float, values: np.ndarray, cell: float,
              origin: tuple[float, float], z: float = 0.0, colormap: str = "viridis") -> None:
@@ -323,17 +527,22 @@ class Recorder:
             )
             s.times.clear()
             s.values.clear()
-        # Trails are re-logged whole, so they are written less often than poses: the file
-        # grows with (mission length / trail_every) x trail length, not per tick.
+        # Trails are written as one segment per ``trail_every`` (the blueprint shows each
+        # trail entity from the start to the cursor), so the file grows with the length of
+        # the mission, not with its square as when the whole trail was re-logged.
         if t is not None and (t - self._last_trail >= self.trail_every or self.closing):
             self._last_trail = t
             rec.set_time(TIMELINE, duration=t)
             for name, pts in self._trails.items():
                 if len(pts) >= 2:
-                    rec.log(
-                        f"world/trails/{name}",
-                        rr.LineStrips3D([np.asarray(pts)], colors=robot_color(name), radii=0.03),
-                    )
+                    seg = np.asarray(pts)
+                    rec.log(f"world/trails/{name}",
+                            rr.LineStrips3D([seg], colors=robot_color(name), radii=0.04))
+                    if self.map_frame is not None:
+                        rec.log(f"maps/team/trails/{name}",
+                                rr.LineStrips2D([self.map_frame.px(seg[:, :2])], colors=robot_color(name),
+                                                radii=0.7, draw_order=15.0))
+                    del pts[:-1]  # the next segment starts where this one ended
         if t is not None:
             self._last_flush = t
 
@@ -366,24 +575,79 @@ def default_blueprint(extra_views: list | None = None) -> rrb.Blueprint:
     )
 
 
-def mission_blueprint() -> rrb.Blueprint:
-    """The mission layout: world, maps, the figures over time and the event log."""
+def _since_start() -> rrb.VisibleTimeRanges:
+    """Everything from the start of the mission up to the time cursor (trail segments)."""
+    return rrb.VisibleTimeRanges([rrb.VisibleTimeRange(
+        TIMELINE, start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.cursor_relative())])
+
+
+def _plot(origin: str, name: str, y: tuple[float, float] | None = None, legend: str | None = "LeftBottom",
+          overrides: dict | None = None) -> rrb.TimeSeriesView:
+    """A time series view over the whole mission with its legend in a corner (or none)."""
+    whole = rr.encodings.TimeRange(start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite())
+    return rrb.TimeSeriesView(
+        origin=origin, name=name, overrides=overrides,
+        axis_x=rrb.TimeAxis(view_range=whole, link="Independent"),
+        time_ranges=rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
+                                         end=rrb.TimeRangeBoundary.infinite()),
+        plot_legend=rrb.PlotLegend(corner=legend, visible=True) if legend else rrb.PlotLegend(visible=False),
+        axis_y=rrb.ScalarAxis(range=y) if y else None,
+    )
+
+
+def mission_blueprint(robots: list[str] | None = None) -> rrb.Blueprint:
+    """The mission layout, opening at the end of the recording (following the newest data).
+
+    Left: the 3-D world over three tabbed rows of top-down 2-D maps (the team's coverage and
+    the titanium science; each robot's own map; each robot's Fig. 3 utility map). Right:
+    coverage, battery, health, step-1 utility terms and selection optimality over the whole
+    mission, the images mission control received with the operators' verdicts and the
+    close-ups, and the event log.
+    """
+    robots = list(robots or ("spot", "anymal", "husky"))
+    hidden = rrb.EntityBehavior(visible=False)
+    world = rrb.Spatial3DView(origin="/world", name="world", overrides={"world/trails": _since_start()})
+    team = rrb.Spatial2DView(origin="/", contents=["/maps/team/**"], name="team map: who mapped each cell first",
+                             overrides={"maps/team/trails": _since_start()})
+    science = rrb.Spatial2DView(origin="/", contents=["/maps/science/**"],
+                                name="titanium: samples and measured deposit over the truth")
+    own = [rrb.Spatial2DView(origin="/", contents=[f"/maps/{r}/**"], name=f"{r}: own elevation and traversability")
+           for r in robots]
+    fig3 = [rrb.Spatial2DView(
+        origin="/", name=f"{r}: candidates by utility (Fig. 3)",
+        contents=[f"/utility/{r}/**", f"/maps/{r}/elevation", f"/maps/{r}/pose", f"/maps/{r}/scale"],
+        overrides={f"utility/{r}/candidates/{term}": hidden for term in ("type", "path", "battery", "health")})
+        for r in robots]
+    images = rrb.Horizontal(
+        rrb.Vertical(rrb.Spatial2DView(origin="/", contents=["/images/context"], name="context image (as received)"),
+                     rrb.TextDocumentView(origin="/images/context/caption", name="its task"),
+                     rrb.TextLogView(origin="/images/verdicts", name="operators' verdicts"),
+                     row_shares=[3, 1, 2]),
+        rrb.Vertical(rrb.Spatial2DView(origin="/", contents=["/images/closeup"], name="rock close-up"),
+                     rrb.TextDocumentView(origin="/images/closeup/caption", name="its analysis"),
+                     row_shares=[3, 1]),
+    )
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
-                rrb.Spatial3DView(origin="/world", name="world"),
-                rrb.Horizontal(
-                    rrb.Spatial3DView(origin="/maps/coverage", name="merged coverage map"),
-                    rrb.Spatial3DView(origin="/maps/titanium", name="titanium (measured)"),
-                ),
-                row_shares=[3, 2],
+                world,
+                rrb.Horizontal(rrb.Tabs(team, science), rrb.Tabs(*own), rrb.Tabs(*fig3)),
+                row_shares=[5, 4],
             ),
             rrb.Vertical(
-                rrb.TimeSeriesView(origin="/metrics", name="coverage, battery, health"),
-                rrb.TimeSeriesView(origin="/utility", name="utilities and selection optimality"),
+                _plot("/metrics/coverage", "coverage", (0.0, 1.0), legend=None),
+                rrb.Horizontal(_plot("/metrics/battery", "battery", (0.0, 1.0)),
+                               _plot("/metrics/health", "health", (0.0, 1.05))),
+                rrb.Horizontal(_plot("/plots/utility", "step 1: utility (its terms: toggle)", legend="LeftTop",
+                                     overrides={f"plots/utility/{r}/{term}": hidden for r in robots
+                                                for term in ("type", "path", "battery", "health")}),
+                               _plot("/plots/optimality", "selection optimality", legend="LeftTop")),
+                images,
                 rrb.TextLogView(origin="/log", name="claims, conflicts, operators, faults"),
+                row_shares=[2, 2, 2, 4, 2],
             ),
             column_shares=[3, 2],
         ),
+        rrb.TimePanel(timeline=TIMELINE, play_state="following", state="collapsed"),
         collapse_panels=True,
     )
