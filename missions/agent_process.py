@@ -13,6 +13,7 @@ import argparse
 import contextlib
 import os
 import queue
+import signal
 import sys
 import threading
 import time
@@ -68,6 +69,10 @@ def cmd_agent(args: argparse.Namespace) -> int:
     names = [r.name for r in scn.team]
     if args.robot not in names:
         raise UserError(f"--robot: {args.robot!r} is not in the team; expected one of {names}")
+    if args.parent_pid is not None:
+        # Spawned by a run: Ctrl-C in the terminal is the run's to handle (it ends us with
+        # an exit request, or SIGTERM); we also end when the run's process is gone.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         return _serve(zenoh, scn, args.robot, endpoint, args.wait, args.parent_pid)
     except KeyboardInterrupt:
@@ -95,7 +100,7 @@ def _serve(zenoh, scn, robot: str, endpoint: str, wait_s: float, parent: int | N
     from robots.registry import capabilities
 
     ids = [r.name for r in scn.team] + [MC]
-    keyring = build.keyring(scn, ids)
+    keyring = build.keyring(scn, ids, own=robot)  # its own private creation key only
     deadline = time.monotonic() + wait_s
     session = _open(zenoh, endpoint, deadline)
     requests: queue.Queue = queue.Queue()

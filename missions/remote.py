@@ -317,7 +317,8 @@ class RemoteAgent:
     Args:
         robot: The robot's id.
         transport: Its real transport on the simulated network.
-        link: How requests reach the agent: ``link(frame, timeout) -> reply frame or None``.
+        link: How requests reach the agent: ``link(frame, timeout)`` gives the reply frame,
+            None (no answer in time), or an iterable of answers (the first valid one counts).
         keyring: The team's keys (the port is signed with the robot's own).
         fleet: Told when the agent's process is lost or rejoins; None: a direct link whose
             agent is there from the start (the tests' in-thread server).
@@ -407,8 +408,12 @@ class RemoteAgent:
         self.calls += 1
         env = {"seq": self._seq, "ack": self._ack, "op": op, "arg": arg, "frames": frames,
                "peers": tuple(self.transport.peers())}
-        data = self.link(self.tx.encode_port(env), self.timeout_s)
-        reply = self._decode(data) if data is not None else None
+        answers = self.link(self.tx.encode_port(env), self.timeout_s)
+        if answers is None or isinstance(answers, bytes | bytearray):
+            answers = () if answers is None else (answers,)
+        # The first answer that is the agent's (signed with its key, this call's number):
+        # anything else on the key is ignored.
+        reply = next((r for a in answers if (r := self._decode(a)) is not None), None)
         if reply is None:
             self.missed_calls += 1
             self.missed_ticks += tick
@@ -482,6 +487,7 @@ class RemoteAgent:
         """Ask the agent process to end (after the run)."""
         if self.presence.present:
             self._call("exit", sticky=False)
+            self.presence.present = False  # gone on purpose: not a loss
 
     # ------------------------------------------------------------------ reports
 
@@ -574,8 +580,12 @@ class Fleet:
 
     def command(self, name: str) -> list[str]:
         """The command line that starts (or restarts) ``name``'s agent process."""
-        return [sys.executable, "-m", "missions.cli", "agent", "--robot", name,
+        return [sys.executable, "-m", "missions.agent_process", "--robot", name,
                 "--connect", self.endpoint, "--scenario", self.scenario_file]
+
+    def shown(self, name: str) -> str:
+        """:meth:`command` as a user would type it."""
+        return "fieldsim agent " + " ".join(self.command(name)[3:])
 
     def start(self) -> None:
         """Spawn the agents (unless started by hand) and wait until each said hello."""
@@ -584,7 +594,7 @@ class Fleet:
                 self.start_agent(name, wait=False)
         else:
             for name in self.proxies:
-                print(f"fieldsim: waiting for: {' '.join(self.command(name)[2:])}",
+                print(f"fieldsim: waiting for: {self.shown(name)}",
                       file=sys.stderr, flush=True)
         deadline = time.monotonic() + START_TIMEOUT_S
         while not all(p.presence.present for p in self.proxies.values()):
@@ -716,7 +726,10 @@ class Fleet:
         m = self.mission
         t = m.runner.time
         self.lost_events.append((t, name))
-        m._log(t, "fault", f"{name}: autonomy process lost; restart: {' '.join(self.command(name)[2:])}")
+        restart = self.shown(name)
+        m._log(t, "fault", f"{name}: autonomy process lost")
+        log.warning("%s's autonomy process is gone at sim time %.1f s; it rejoins when started "
+                    "again: %s", name, t, restart)
         robot = next(r for r in m.robots if r.name == name)
         robot.sim.apply(Command())  # the body stands still
         # Its claims as the team knows them (fresh replicas of the others) and as its last
@@ -730,13 +743,15 @@ class Fleet:
         m.checker.record_death(t, name, list(own.values()), live=live)
         m.checker.forget(name, wiped=True)
 
-    def _ask(self, name: str, data: bytes, timeout: float) -> bytes | None:
-        try:
-            replies = self.session.get(port_key(name), payload=data, timeout=timeout)
-            return first_payload(replies)
-        except RemoteError as exc:
-            log.warning("%s: %s", name, exc)
-            return None
+    def _ask(self, name: str, data: bytes, timeout: float):
+        """Every answer on the robot's port key as it arrives (no consolidation: a stranger
+        answering too must not hold the agent's answer back); the proxy takes the first that
+        is the agent's."""
+        replies = self.session.get(port_key(name), payload=data, timeout=timeout,
+                                   consolidation=self.zenoh.ConsolidationMode.NONE)
+        for reply in replies:
+            if reply.ok is not None:
+                yield reply.ok.payload.to_bytes()
 
     # ------------------------------------------------------------------ summary, close
 
@@ -759,6 +774,7 @@ class Fleet:
         if self.closed:
             return
         self.closed = True
+        self._polling = True  # no more joins or losses: the run is over
         for proxy in self.proxies.values():
             with contextlib.suppress(Exception):
                 proxy.exit()
