@@ -90,6 +90,7 @@ def test_chaos_is_identical_on_both_engines(tmp_path) -> None:
         main(["chaos", "esric", "--seeds", "1,2", "--duration", "10", "--out", str(out),
               "--engine", eng])
         reports.append(json.loads((out / "chaos.json").read_text()))
+    assert all(r["faults"] for r in reports[0]["runs"])  # the faults are drawn in the worker
     assert reports[0]["runs"] == reports[1]["runs"] and reports[0]["totals"] == reports[1]["totals"]
 
 
