@@ -138,6 +138,11 @@ def add_subcommands(sub) -> None:
     r.add_argument("--planner", choices=_planner_names(), help="planner override")
     r.add_argument("--out", default="out/run", help="output directory")
     r.add_argument("--no-record", action="store_true", help="skip the Rerun recording")
+    r.add_argument("--spawn", action="store_true",
+                   help="also stream the recording to a spawned Rerun viewer while the mission runs")
+    r.add_argument("--serve-web", action="store_true",
+                   help="also serve it live to Rerun's web viewer (headless machine: open the printed "
+                        "URL in a browser elsewhere; forward ports 9090 and 9877)")
     r.add_argument("--quiet", action="store_true", help="no progress line or table")
     r.add_argument("--transport", choices=["inprocess", "zenoh"], default="inprocess",
                    help="where the robots' autonomy runs: in this process, or one process per "
@@ -326,7 +331,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     opts = RunOptions(
         planner=args.planner, duration_s=args.duration, stop_at_coverage=args.stop_at_coverage,
         record=not args.no_record, out_dir=Path(args.out), progress=not args.quiet,
-        transport=args.transport,
+        transport=args.transport, spawn=args.spawn, serve_web=args.serve_web,
     )
     summary = run_scenario(scn, opts)
     if not args.quiet:
@@ -382,6 +387,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
             ratios[f"paper/{p}"] = round(base / m, 3)
     report["t99_ratios"] = ratios
     _write_json(out / "compare.json", report)
+    from missions.pictures import compare_picture
+    compare_picture(report, out / "compare.png")
     rows = []
     for p, d in report["planners"].items():
         def g(key, d=d, fmt=".0f"):
@@ -442,6 +449,8 @@ def cmd_chaos(args: argparse.Namespace) -> int:
     totals["not_converged"] = sum(1 for x in runs if x["converge_s"] is None)
     report = {"mission": args.mission, "runs": runs, "totals": totals}
     _write_json(out / "chaos.json", report)
+    from missions.pictures import chaos_picture
+    chaos_picture(report, out / "chaos.png")
     print(json.dumps(totals, indent=1))
     print(f"wrote {out / 'chaos.json'}")
     bad = any(totals[k] for k in ("lost", "unexpected", "double_owned", "regressed", "crashes"))

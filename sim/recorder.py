@@ -8,7 +8,10 @@ are logged once. Time is sim time on the ``sim_time`` timeline.
 
 from __future__ import annotations
 
+import logging
+import socket
 import struct
+import time
 import zlib
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -25,12 +28,26 @@ from worlds.io import grid_to_mesh
 from worlds.terrain import HeightGrid, World
 
 TIMELINE = "sim_time"
+log = logging.getLogger(__name__)
 
 
 def _xyzw(wxyz: np.ndarray) -> np.ndarray:
     """MuJoCo quaternions are (w, x, y, z); Rerun's are (x, y, z, w)."""
     q = np.asarray(wxyz)
     return np.concatenate([q[..., 1:], q[..., :1]], axis=-1)
+
+
+def _listening(port: int, wait_s: float = 3.0) -> bool:
+    """Whether something accepts TCP connections on localhost:``port`` within ``wait_s``."""
+    end = time.monotonic() + wait_s
+    while True:
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=0.5):
+                return True
+        except OSError:
+            if time.monotonic() > end:
+                return False
+            time.sleep(0.2)
 
 
 def decimate(grid: HeightGrid, max_cells: int) -> HeightGrid:
@@ -170,7 +187,7 @@ class Recorder:
         # chunk costs ~2 kB of framing and schema in the file, so logging row by row made
         # the file 3x its data (``rerun rrd stats`` warned of 25x too many chunks). Live, a
         # viewer should see data within a second.
-        tick = 1.0 if (spawn or serve_web) else 20.0
+        tick = 1.0 if (spawn or serve_web) else 120.0
         self.rec = rr.RecordingStream(application_id, recording_id=recording_id,
                                       batcher_config=rr.ChunkBatcherConfig(
                                           flush_tick=tick, flush_num_bytes=8 << 20, flush_num_rows=100_000))
@@ -204,13 +221,17 @@ class Recorder:
         ``GrpcServerSink`` that the web viewer served by ``serve_web_viewer`` connects to)."""
         sinks: list = [rr.FileSink(str(self.path))]
         if spawn:
-            rr.spawn(port=9876, connect=False, hide_welcome_screen=True)
-            sinks.append(rr.GrpcSink("rerun+http://127.0.0.1:9876/proxy"))
-            self.live_url = "rerun+http://127.0.0.1:9876/proxy"
+            self.rec.spawn(port=9876, connect=False, hide_welcome_screen=True)
+            if _listening(9876):
+                sinks.append(rr.GrpcSink("rerun+http://127.0.0.1:9876/proxy"))
+                self.live_url = "rerun+http://127.0.0.1:9876/proxy"
+            else:  # no display: the viewer did not start; the file is written all the same
+                log.warning("no Rerun viewer came up on port 9876 (no display?); recording to %s only",
+                            self.path)
         if serve_web:
             server = rr.GrpcServerSink(port=9877)
             sinks.append(server)
-            self.live_url = server.uri
+            self.live_url = server.uri.replace("0.0.0.0", "localhost")
         self.rec.set_sinks(*sinks, default_blueprint=bp)
         if serve_web:
             rr.serve_web_viewer(web_port=9090, open_browser=False, connect_to=self.live_url)
@@ -552,7 +573,8 @@ class Recorder:
             return
         self.closing = True
         self.flush(t)
-        self.rec.flush()
+        # A live viewer that went away must not hold the end of the run.
+        self.rec.flush(timeout_sec=10.0) if self.live_url else self.rec.flush()
         self.rec.disconnect()
         self.closed = True
 
