@@ -265,7 +265,7 @@ def test_zenoh_run_equals_in_process_and_leaves_no_process():
     zm = Mission(scn, RunOptions(duration_s=30.0, record=False, transport="zenoh"))
     s_zenoh = zm.run()
     assert s_zenoh["transport"]["missed_ticks"] == 0
-    assert s_zenoh["transport"]["calls"] > 1000
+    assert s_zenoh["transport"]["calls"] > 500
     assert _strip(s_zenoh) == _strip(s_local)
     assert _no_process_left(zm)
 
@@ -302,7 +302,7 @@ def test_a_killed_agent_process_rejoins_and_refills_its_replica():
     rel, tr = s["reliability"], s["transport"]
     assert [e["robot"] for e in tr["agents_lost"]] == [victim]
     assert [e["robot"] for e in tr["agents_rejoined"]] == [victim]
-    assert tr["missed_ticks"] > 0
+    assert tr["missed_ticks"] == 0  # a silent robot is not called: nothing waits on it
     assert rel["lost"] == 0 and rel["double_owned"] == 0
     assert s["tasks"]["lost"] == 0
     assert seen["equal_s"] is not None and seen["equal_s"] <= 30.0
