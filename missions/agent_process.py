@@ -87,7 +87,8 @@ def _open(zenoh, endpoint: str, deadline: float):
             if time.monotonic() > deadline:
                 from missions.cli import UserError
 
-                raise UserError(f"agent: cannot reach the simulator at {endpoint}: {exc}") from None
+                why = str(exc).split(" at /")[0].strip().rstrip("!")  # not zenoh's source path
+                raise UserError(f"agent: cannot reach the simulator at {endpoint}: {why}") from None
             time.sleep(0.2)
 
 
