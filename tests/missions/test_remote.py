@@ -307,3 +307,28 @@ def test_a_killed_agent_process_rejoins_and_refills_its_replica():
     assert s["tasks"]["lost"] == 0
     assert seen["equal_s"] is not None and seen["equal_s"] <= 30.0
     assert _no_process_left(m)
+
+
+@needs_zenoh
+def test_an_agent_of_another_scenario_is_refused_in_one_line():
+    import subprocess
+    import time
+
+    m = Mission(load_scenario("esric", ["seed=1"]),
+                RunOptions(duration_s=5.0, record=False, transport="zenoh"))
+    cmd = m.fleet.command("spot")
+    cmd[cmd.index("--scenario") + 1] = "esric"
+    proc = subprocess.Popen([*cmd, "--seed", "2"], stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120.0
+        while proc.poll() is None and time.monotonic() < deadline:
+            m.fleet.poll()
+            time.sleep(0.05)
+        err = proc.stderr.read()
+        assert proc.returncode == 2, err
+        assert "scenario differs" in err and err.count("\n") == 1
+        assert not m.fleet.proxies["spot"].presence.joined
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        m.fleet.close()
