@@ -503,7 +503,8 @@ class RemoteAgent:
 
     def _silent_report(self, req: ReportRequest) -> AgentReport:
         """The report of a robot whose autonomy does not answer: nothing new, nothing
-        executing, an empty replica (its process and memory are gone), what it saw before."""
+        executing, what it saw before; no replica snapshot from a late agent (the last one
+        stands), an empty one from a lost agent (its process and memory are gone)."""
         last = self._last
         observed = shape = None
         if req.maps and last is not None:
@@ -513,7 +514,8 @@ class RemoteAgent:
             robot=self.robot, time=self._now, alive=True, explorer=self._explorer,
             map_bytes_sent=self._before_map_bytes if last is None else last.map_bytes_sent,
             rejected=dict(self._before_rejected if last is None else last.rejected),
-            tasks=() if req.tasks else None, observed=observed, observed_shape=shape,
+            tasks=() if req.tasks and not self.presence.present else None,
+            observed=observed, observed_shape=shape,
         )
 
 
