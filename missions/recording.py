@@ -180,6 +180,8 @@ def _once(ctx: RecordingContext, key: str) -> bool:
 #: Battery and health are written every ``SERIES_EVERY``-th fast tick (2 s; a 4 h plot
 #: holds 7200 points per line, every row costs ~40 B with its row id).
 SERIES_EVERY = 4
+#: Legs' and arms' poses every ``LIMB_EVERY``-th fast tick (5 s); the bases' every tick.
+LIMB_EVERY = 10
 
 
 def robots_panel(ctx: RecordingContext, t: float) -> None:
@@ -187,6 +189,7 @@ def robots_panel(ctx: RecordingContext, t: float) -> None:
     rec = ctx.rec
     d = ctx.scene.data
     if _once(ctx, "robots"):
+        rec.limb_every = LIMB_EVERY
         for s in ctx.sims:
             for what in ("battery", "health"):
                 rec.series_style(f"metrics/{what}/{s.name}", s.name, robot_color(s.kind))

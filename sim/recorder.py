@@ -206,9 +206,9 @@ class Recorder:
         self.trail_every = 60.0
         self.trail_step_m = 0.3
         self._last_trail = -1e9
-        #: Non-base bodies' poses are kept every ``limb_every``-th sample (legs and arm
-        #: joints at 2 Hz were a fifth of the file; the base keeps every sample).
-        self.limb_every = 10
+        #: Non-base bodies' poses are kept every ``limb_every``-th sample; the base keeps
+        #: every one (a mission sets 10: legs and arm joints at 2 Hz were a fifth of its file).
+        self.limb_every = 1
         self._pose_calls = 0
         self._base_paths: set[str] = set()
         self.map_frame: MapFrame | None = None

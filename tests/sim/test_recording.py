@@ -96,3 +96,17 @@ def test_rerun_verify_passes(tmp_path, capsys) -> None:
         [str(RERUN), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def test_map_frame_puts_north_up_one_pixel_per_cell() -> None:
+    from sim.recorder import MapFrame, colorize
+
+    f = MapFrame((-1.0, 2.0), 0.5, (4, 6))  # 3 m x 2 m
+    px = f.px(np.array([[-1.0, 2.0], [2.0, 4.0], [0.0, 3.0]]))
+    # The grid's lower-left corner is the image's bottom-left, its top-right the top-right.
+    assert px.tolist() == [[0.0, 4.0], [6.0, 0.0], [2.0, 2.0]]
+    grid = np.arange(24).reshape(4, 6)
+    assert f.image(grid)[0].tolist() == grid[-1].tolist()  # image row 0 = northmost cells
+    rgb = colorize(np.array([0.0, 1.0, np.nan]), "viridis", 0.0, 1.0, nan_color=(1, 2, 3))
+    assert rgb.dtype == np.uint8 and rgb[2].tolist() == [1, 2, 3] and rgb[0].tolist() != rgb[1].tolist()
+
