@@ -16,7 +16,8 @@ Panels that ship (each entity path is listed in :data:`ENTITIES`):
   and by each weighted term, the others' bids, the chosen plan as arrows — and step 1's
   utility terms and selection optimality over time;
 * ``maps``: top-down 2-D maps with a scale bar: each robot's own elevation and
-  traversability map with its frontier targets and rock candidates (from its own replica),
+  traversability map, what it knows only from the others' map tiles (``from_others``), its
+  frontier targets and rock candidates (from its own replica),
   the team's coverage by who mapped each cell first, ground samples and the measured
   deposit over the hidden truth (its own entity, to toggle);
 * ``log``: the mission's event log, and the images mission control received (context
@@ -151,7 +152,8 @@ def entities(robots: list[str]) -> list[str]:
     for r in robots:
         out += [f"/world/robots/{r}", f"/world/trails/{r}", f"/metrics/battery/{r}",
                 f"/metrics/health/{r}", f"/maps/{r}/elevation", f"/maps/{r}/traversability",
-                f"/maps/{r}/frontiers", f"/maps/{r}/rock_candidates", f"/maps/{r}/pose", f"/maps/{r}/scale",
+                f"/maps/{r}/from_others", f"/maps/{r}/frontiers", f"/maps/{r}/rock_candidates",
+                f"/maps/{r}/pose", f"/maps/{r}/scale",
                 f"/utility/{r}/candidates/total", f"/utility/{r}/candidates/type",
                 f"/utility/{r}/candidates/path", f"/utility/{r}/candidates/battery",
                 f"/utility/{r}/candidates/health", f"/utility/{r}/plan",
@@ -400,11 +402,17 @@ def maps_panel(ctx: RecordingContext, t: float) -> None:
     rec.picture("maps/team/coverage", t, f.image(img), draw_order=0.0)
     versions: dict = ctx.extra.setdefault("map_versions", {})
     lo, hi = ctx.extra.setdefault("zrange", _zrange(ctx.world))
-    for name, rep in ctx.reports(ReportRequest(layers=True)).items():
+    for name, rep in ctx.reports(ReportRequest(layers=True, merged=True)).items():
         lay = rep.layers
         if lay is None or versions.get(name) == lay.version:
             continue
         versions[name] = lay.version
+        merged = rep.merged_mask()
+        if merged is not None:
+            # What it knows from the others' map tiles (merged view minus its own sensing).
+            shared = np.zeros((*merged.shape, 4), np.uint8)
+            shared[merged & (lay.traversability == 0)] = (170, 190, 255, 110)
+            rec.picture(f"maps/{name}/from_others", t, f.image(shared), draw_order=0.5)
         # Elevation at two cells a pixel and 48 colour levels: a quarter of the PNG, and
         # the traversability layer above keeps the full resolution.
         e = lay.elevation

@@ -305,7 +305,7 @@ class Recorder:
                 if b == robot.body_ids[0]:
                     self._base_paths.add(path)
                     # A labelled marker above the base, so a robot is found at any zoom.
-                    self.rec.log(f"{path}/marker", rr.Points3D([(0.0, 0.0, 1.1)], radii=0.3, colors=color,
+                    self.rec.log(f"{path}/marker", rr.Points3D([(0.0, 0.0, 1.3)], radii=0.45, colors=color,
                                                                labels=robot.name, show_labels=True),
                                  static=True)
 
