@@ -520,6 +520,14 @@ class RobotAgent:
         self._exec = None
         self.navigator.follower.clear()
 
+    def counters(self) -> dict[str, int]:
+        """The robot's non-volatile counters (see :meth:`TaskNode.counters`)."""
+        return self.node.counters()
+
+    def restore_counters(self, nvm: dict[str, int], codec_margin: int = 0, task_margin: int = 0) -> None:
+        """Continue the counters of an earlier life (a restarted autonomy process)."""
+        self.node.restore_counters(nvm, codec_margin, task_margin)
+
     def stop_planning(self) -> None:
         """From now on the robot only relays: its node syncs but plans nothing (end of run)."""
         self.node.stop_planning()

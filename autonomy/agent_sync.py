@@ -199,6 +199,18 @@ class TaskNode:
         self.codec.counter = counter + 1024
         self.db.carry_over(old_db)
 
+    def counters(self) -> dict[str, int]:
+        """What a real robot keeps in non-volatile memory: the message counter (else peers
+        reject its frames as replays after a restart) and the task-id counter."""
+        return {"codec": int(self.codec.counter), "task": self.db.id_counter}
+
+    def restore_counters(self, nvm: dict[str, int], codec_margin: int = 0, task_margin: int = 0) -> None:
+        """Continue the counters of an earlier life, with margins for values never seen."""
+        if "codec" in nvm:
+            self.codec.counter = max(self.codec.counter, int(nvm["codec"]) + codec_margin)
+        if "task" in nvm:
+            self.db.resume_ids(int(nvm["task"]) + task_margin)
+
     def stop_planning(self) -> None:
         """Plan nothing from now on; the node only syncs and relays (the end of a run)."""
         self.planner = None

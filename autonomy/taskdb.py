@@ -105,6 +105,16 @@ class TaskDB:
         self.rejected = 0
         self._dirty: set[str] = set()
 
+    @property
+    def id_counter(self) -> int:
+        """The last task-id counter this writer used."""
+        return self._counter
+
+    def resume_ids(self, counter: int) -> None:
+        """Never issue an id at or below ``counter`` (a robot restarted from non-volatile
+        memory)."""
+        self._counter = max(self._counter, int(counter))
+
     def carry_over(self, old: TaskDB) -> None:
         """Continue the id counter and the creation log of ``old`` (a reboot that wiped
         the tasks): a rebooted robot must not re-issue ids it already used."""

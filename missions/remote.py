@@ -53,7 +53,6 @@ import numpy as np
 
 from autonomy.codec import Codec, DecodeError, Keyring, MsgType
 from autonomy.messages import AgentReport, Command, Observation, ReportRequest
-from autonomy.tasks import Stage
 
 log = logging.getLogger(__name__)
 
@@ -189,20 +188,14 @@ class BufferTransport:
 
 
 def read_counters(agent) -> dict[str, int]:
-    """What a robot keeps in non-volatile memory: its codec's message counter and its
-    task-id counter (the one place outside ``autonomy/`` that touches them: the carrier of
-    the agent plays the robot computer's NVM)."""
-    node = agent.node
-    return {"codec": int(node.codec.counter), "task": int(node.db._counter)}
+    """What a robot keeps in non-volatile memory (its message and task-id counters): the
+    carrier of the agent plays the robot computer's NVM."""
+    return agent.counters()
 
 
 def restore_counters(agent, nvm: dict[str, int]) -> None:
     """Continue the counters of a robot's earlier life (with margins for unseen replies)."""
-    node = agent.node
-    if "codec" in nvm:
-        node.codec.counter = max(node.codec.counter, int(nvm["codec"]) + COUNTER_MARGIN)
-    if "task" in nvm:
-        node.db._counter = max(node.db._counter, int(nvm["task"]) + TASK_ID_MARGIN)
+    agent.restore_counters(nvm, COUNTER_MARGIN, TASK_ID_MARGIN)
 
 
 _DELTA_FIELDS = ("created", "completed", "executions", "events", "ground_samples", "analysed_rocks")
@@ -691,7 +684,7 @@ class Fleet:
                 proxy.joined(proxy.presence.lives + 1)
                 if not first:
                     self.rejoin_events.append((self.mission.runner.time, name))
-                    self.mission._log(self.mission.runner.time, "fault",
+                    self.mission.log_event(self.mission.runner.time, "fault",
                                       f"{name}: autonomy process rejoined (empty replica)")
 
     def _answer_hello(self, name: str, query) -> bool:
@@ -729,21 +722,10 @@ class Fleet:
         t = m.runner.time
         self.lost_events.append((t, name))
         restart = self.shown(name)
-        m._log(t, "fault", f"{name}: autonomy process lost")
+        m.log_event(t, "fault", f"{name}: autonomy process lost")
         log.warning("%s's autonomy process is gone at sim time %.1f s; it rejoins when started "
                     "again: %s", name, t, restart)
-        robot = next(r for r in m.robots if r.name == name)
-        robot.sim.apply(Command())  # the body stands still
-        # Its claims as the team knows them (fresh replicas of the others) and as its last
-        # report said; the checker then times their takeover, as for a killed robot.
-        live = {k: v for k, v in m._replicas().items() if k != name}
-        own = {tk.id: tk for tk in m.ledgers[name].tasks}
-        for tasks in live.values():
-            for tk in tasks:
-                if tk.stage == Stage.LIVE and tk.owner == name:
-                    own.setdefault(tk.id, tk)
-        m.checker.record_death(t, name, list(own.values()), live=live)
-        m.checker.forget(name, wiped=True)
+        m.autonomy_lost(name)
 
     def _ask(self, name: str, data: bytes, timeout: float):
         """Every answer on the robot's port key as it arrives (no consolidation: a stranger

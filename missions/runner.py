@@ -42,7 +42,7 @@ import numpy as np
 
 from autonomy.agent import RobotAgent
 from autonomy.baselines import OracleCoordinator, planner_info
-from autonomy.messages import ReportRequest
+from autonomy.messages import Command, ReportRequest
 from autonomy.network import MC, SimNetwork
 from autonomy.planner import EstState
 from autonomy.seeding import stream
@@ -301,6 +301,27 @@ class Mission:
         reps = {r.name: list(r.ledger.tasks) for r in self.robots if r.alive}
         reps[MC] = list(self.mc.db.tasks)
         return reps
+
+    def log_event(self, t: float, kind: str, text: str) -> None:
+        """A line in the mission log (for the parts around the mission, e.g. remote agents)."""
+        self._log(t, kind, text)
+
+    def autonomy_lost(self, name: str) -> None:
+        """A robot's autonomy fell silent (its process is gone): its claims must move on, as
+        for a killed robot, but the body stands where it is and its replica is gone."""
+        t = self.runner.time
+        robot = self._robot(name)
+        robot.sim.apply(Command())  # the body stands still
+        # Its claims as the team knows them (fresh replicas of the others) and as its last
+        # report said; the checker then times their takeover, as for a killed robot.
+        live = {k: v for k, v in self._replicas().items() if k != name}
+        own = {tk.id: tk for tk in robot.ledger.tasks}
+        for tasks in live.values():
+            for tk in tasks:
+                if tk.stage == Stage.LIVE and tk.owner == name:
+                    own.setdefault(tk.id, tk)
+        self.checker.record_death(t, name, list(own.values()), live=live)
+        self.checker.forget(name, wiped=True)
 
     # ------------------------------------------------------------------ faults
 

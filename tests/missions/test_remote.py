@@ -125,14 +125,13 @@ class _Stub:
         self.received: list = []
         self.n = 0
 
-        class _Node:
-            class codec:  # noqa: N801
-                counter = 7
+        self.nvm = {"codec": 7, "task": 3}
 
-            class db:  # noqa: N801
-                _counter = 3
+    def counters(self) -> dict[str, int]:
+        return dict(self.nvm)
 
-        self.node = _Node()
+    def restore_counters(self, nvm, codec_margin=0, task_margin=0) -> None:
+        self.nvm = {"codec": nvm["codec"] + codec_margin, "task": nvm["task"] + task_margin}
 
     def decide(self, obs: Observation) -> Command:
         self.received += self.tr.receive()
