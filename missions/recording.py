@@ -147,7 +147,7 @@ def entities(robots: list[str]) -> list[str]:
     (tasks and trails have children per task / segment)."""
     out = ["/world/terrain", "/world/arena", "/world/tasks", "/world/paths", "/world/lidar",
            "/world/trails", "/metrics/coverage", "/maps/team/coverage", "/maps/team/frontiers",
-           "/maps/team/rock_candidates", "/maps/team/robots", "/maps/team/scale",
+           "/maps/team/rock_candidates", "/maps/team/robots", "/maps/team/scale", "/maps/team/legend",
            "/maps/science/truth", "/maps/science/scale", "/maps/science/robots", "/log"]
     for r in robots:
         out += [f"/world/robots/{r}", f"/world/trails/{r}", f"/metrics/battery/{r}",
@@ -374,6 +374,11 @@ def maps_panel(ctx: RecordingContext, t: float) -> None:
     if _once(ctx, "maps"):
         for n in [*names, "team", "science"]:
             rec.scale_bar(f"maps/{n}/scale", f)
+        # The task kinds' legend below the team map (labels from the annotation context).
+        kinds = kind_names()
+        pts = [[95.0 + 95.0 * (i % 2), f.shape[0] + 10.0 + 14.0 * (i // 2)] for i in range(len(kinds))]
+        rec.points2d("maps/team/legend", 0.0, np.array(pts), class_ids=[kind_index(k) for k in kinds],
+                     radii=4.0, show_labels=True, static=True)
         _truth(ctx)
     # Where the robots are, in every map view (cheap: three labelled points).
     xy = np.array([s.position() for s in ctx.sims])
