@@ -26,6 +26,7 @@ from autonomy.agent_sync import NodeConfig, RobotState, TaskNode
 from autonomy.behaviours import IMAGE_CHANNEL, RESULT_CHANNEL
 from autonomy.codec import Keyring
 from autonomy.network import MC, Transport
+from autonomy.registry import Registry
 from autonomy.utility import RobotProfile
 from missions.metrics import points_in_polygon
 from missions.operators import Candidate, OperatorDesk, ground_grid
@@ -48,30 +49,33 @@ class MissionControlSource(Protocol):
         """Once a mission-control cycle, after the inbox."""
 
 
-_MC_SOURCES: dict[str, Callable[[], MissionControlSource]] = {}
+_MC_SOURCES: Registry[Callable[[], MissionControlSource]] = Registry(
+    "mission-control task source", callable, "a factory of MissionControlSource")
 
 
-def register_mc_source(name: str, factory: Callable[[], MissionControlSource]) -> None:
+def register_mc_source(name: str, factory: Callable[[], MissionControlSource], *,
+                       builtin: bool = False) -> None:
     """Register a mission-control task source under ``name`` (a scenario can then name it)."""
-    _MC_SOURCES[name] = factory
+    _MC_SOURCES.register(name, factory, builtin=builtin)
+
+
+def unregister_mc_source(name: str) -> None:
+    """Remove a source added at run time (tests); those that ship stay."""
+    _MC_SOURCES.unregister(name)
 
 
 def mc_source_names() -> list[str]:
     """Registered mission-control task sources."""
-    return sorted(_MC_SOURCES)
+    return _MC_SOURCES.names()
 
 
 def make_mc_source(name: str) -> MissionControlSource:
     """A new source by name.
 
     Raises:
-        KeyError: Unknown name; the message lists what exists.
+        UnknownPartError: Unknown name; the message lists what exists.
     """
-    try:
-        return _MC_SOURCES[name]()
-    except KeyError:
-        raise KeyError(f"unknown mission-control task source {name!r}; expected one of: "
-                       f"{', '.join(mc_source_names())}") from None
+    return _MC_SOURCES.get(name)()
 
 
 class MissionControl:
@@ -211,5 +215,5 @@ class OperatorReview:
                                mc.analysis_duration_s)
 
 
-register_mc_source("ground_grid", GroundGrid)
-register_mc_source("operator_review", OperatorReview)
+register_mc_source("ground_grid", GroundGrid, builtin=True)
+register_mc_source("operator_review", OperatorReview, builtin=True)

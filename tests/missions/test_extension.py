@@ -114,7 +114,7 @@ def extended():
         baselines.unregister_planner("kind_first")
         unregister_behaviour("survey_stop")
         unregister_kind("survey")
-        control._MC_SOURCES.pop("survey_markers", None)
+        control.unregister_mc_source("survey_markers")
         evaluation.unregister_term("survey")
 
 
