@@ -68,9 +68,11 @@ def test_recording_opens_and_holds_the_entities(short_run):
     reader = RrdReader(str(rrd))
     assert reader.blueprints(), "a default layout is stored in the file"
     paths = set(reader.store().schema().entity_paths())
-    for p in ("/world/terrain", "/world/rocks", "/world/tasks", "/metrics/coverage", "/log",
-              "/world/lidar/spot", "/maps/coverage"):
+    for p in ("/world/terrain", "/world/rocks", "/metrics/coverage", "/log",
+              "/world/lidar/spot", "/maps/team/coverage"):
         assert p in paths, f"{p} missing from the recording"
+    # Each task is its own entity under its kind (written when it changes).
+    assert any(q.startswith("/world/tasks/exploration/") for q in paths)
     for robot in ("spot", "anymal", "husky"):
         assert any(q.startswith(f"/world/robots/{robot}/") for q in paths)
         assert f"/world/trails/{robot}" in paths
