@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from autonomy.messages import AgentReport, ReportRequest
+from autonomy.registry import Registry
 from autonomy.tasks import Stage, kind_index, kind_names, kind_spec
 from missions.evaluation import CoverageTracker, deposit_from_samples
 from missions.ledger import AgentLedger
@@ -95,35 +96,37 @@ class RecordingContext:
 
 
 Panel = Callable[[RecordingContext, float], None]
-_PANELS: dict[str, tuple[str, Panel]] = {}
+_PANELS: Registry[tuple[str, Panel]] = Registry(
+    "recording panel", lambda e: isinstance(e, tuple) and e[0] in ("fast", "slow") and callable(e[1]),
+    "a (rate, function) pair", ordered=True)
 
 
-def register_panel(name: str, rate: str, fn: Panel) -> None:
+def register_panel(name: str, rate: str, fn: Panel, *, builtin: bool = False) -> None:
     """Register a recording panel; ``rate`` is ``fast`` (0.5 s) or ``slow`` (5 s)."""
     if rate not in ("fast", "slow"):
         raise ValueError(f"panel {name!r}: rate must be 'fast' or 'slow', got {rate!r}")
-    _PANELS[name] = (rate, fn)
+    if name in _PANELS and _PANELS.get(name) == (rate, fn):
+        return  # the same panel again
+    _PANELS.register(name, (rate, fn), builtin=builtin)
+
+
+def unregister_panel(name: str) -> None:
+    """Remove a panel added at run time (tests); those that ship stay."""
+    _PANELS.unregister(name)
 
 
 def panel_names() -> list[str]:
-    """Registered recording panels."""
-    return list(_PANELS)
+    """Registered recording panels, in registration order."""
+    return _PANELS.names()
 
 
 def panels(names: list[str], rate: str) -> list[Panel]:
     """The named panels of one rate, in order.
 
     Raises:
-        KeyError: An unknown panel; the message lists what exists.
+        UnknownPartError: An unknown panel; the message lists what exists.
     """
-    out = []
-    for n in names:
-        if n not in _PANELS:
-            raise KeyError(f"unknown recording panel {n!r}; expected one of: {', '.join(panel_names())}")
-        r, fn = _PANELS[n]
-        if r == rate:
-            out.append(fn)
-    return out
+    return [fn for r, fn in (_PANELS.get(n) for n in names) if r == rate]
 
 
 # ---------------------------------------------------------------------- entities
@@ -524,11 +527,11 @@ def _images(ctx: RecordingContext, t: float) -> None:
                          + (f"; XRF: {', '.join(f'{k} {v:.1f}' for k, v in comp.items())}" if comp else ""))
 
 
-register_panel("robots", "fast", robots_panel)
-register_panel("coverage", "slow", coverage_panel)
-register_panel("tasks", "slow", tasks_panel)
-register_panel("paths", "slow", paths_panel)
-register_panel("lidar", "slow", lidar_panel)
-register_panel("utilities", "slow", utilities_panel)
-register_panel("maps", "slow", maps_panel)
-register_panel("log", "slow", log_panel)
+register_panel("robots", "fast", robots_panel, builtin=True)
+register_panel("coverage", "slow", coverage_panel, builtin=True)
+register_panel("tasks", "slow", tasks_panel, builtin=True)
+register_panel("paths", "slow", paths_panel, builtin=True)
+register_panel("lidar", "slow", lidar_panel, builtin=True)
+register_panel("utilities", "slow", utilities_panel, builtin=True)
+register_panel("maps", "slow", maps_panel, builtin=True)
+register_panel("log", "slow", log_panel, builtin=True)
