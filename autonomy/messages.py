@@ -66,11 +66,11 @@ Request = ImageRequest | InstrumentRequest
 
 @dataclass(frozen=True)
 class ArmPose:
-    """Move the arm to a named pose (``stowed``, ``grind``, ``closeup``), aiming at ``point``
-    (x, y, z; z NaN: the surface under x, y) when given."""
+    """Move the arm to a named pose (``stowed``, ``grind``, ``closeup``), aiming at the
+    surface (a rock's top, else the ground) under ``point`` = (x, y) when given."""
 
     pose: str
-    point: tuple[float, float, float] | None = None
+    point: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)

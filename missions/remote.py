@@ -222,7 +222,6 @@ class AgentServer:
         self._unacked_frames: list = []
         self._unacked_report: AgentReport | None = None
         self._carry_report: AgentReport | None = None
-        self._arm_ref = None
 
     def handle(self, data: bytes) -> bytes:
         """One request frame in, one reply frame out."""
@@ -255,14 +254,6 @@ class AgentServer:
         self._last_seq, self._unacked_frames = seq, frames
         self._unacked_report = ret if isinstance(ret, AgentReport) else None
         out = {"seq": seq, "ret": ret, "frames": frames, "nvm": read_counters(self.agent)}
-        if isinstance(ret, Command) and ret.arm is not None:
-            # The body re-aims the arm when the pose differs from the last one it took
-            # (``!=``). Here that compares the very point tuple the behaviour holds (a NaN z
-            # equals itself only as the same object); a decoded copy never would. Say
-            # whether it is unchanged, so the proxy hands the body the object it has.
-            out["arm_same"] = ret.arm == self._arm_ref
-            if not out["arm_same"]:
-                self._arm_ref = ret.arm
         return self.tx.encode_port(out)
 
     def _dispatch(self, op: str, arg: Any):
@@ -342,8 +333,6 @@ class RemoteAgent:
         self._explorer = explorer
         self._last: AgentReport | None = None
         self._last_observed: np.ndarray | None = None  # packed bits, as in a report
-        self._arm_ref = None  # the arm pose object the body holds
-        self._arm_same = False
         # What the robot saw and sent in earlier lives still counts (its tiles went out).
         self._before_observed: np.ndarray | None = None
         self._before_map_bytes = 0
@@ -419,7 +408,6 @@ class RemoteAgent:
         for dst, frame, prio in reply.get("frames", ()):
             self.transport.send(dst, frame, prio)
         self.nvm = dict(reply.get("nvm") or self.nvm)
-        self._arm_same = bool(reply.get("arm_same"))
         return reply.get("ret")
 
     def _decode(self, data: bytes) -> dict | None:
@@ -446,10 +434,6 @@ class RemoteAgent:
         cmd = self._call("decide", obs, tick=True)
         if not isinstance(cmd, Command):
             return Command()
-        if cmd.arm is not None:
-            if self._arm_same and self._arm_ref is not None:
-                cmd.arm = self._arm_ref
-            self._arm_ref = cmd.arm
         return cmd
 
     def report(self, request: ReportRequest | None = None) -> AgentReport:

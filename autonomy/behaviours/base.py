@@ -181,12 +181,12 @@ class Face(Step):
 
 
 class ArmTo(Step):
-    """Move the arm to a named pose aiming at ``point`` (x, y, z; z NaN: the surface).
+    """Move the arm to a named pose aiming at the surface under ``point`` (x, y).
 
     Dropped from the steps of a robot without an arm (``AgentConfig.arm``).
     """
 
-    def __init__(self, pose: str, point: tuple[float, float, float] | None = None) -> None:
+    def __init__(self, pose: str, point: tuple[float, float] | None = None) -> None:
         super().__init__()
         self.pose = pose
         self.point = point

@@ -41,7 +41,7 @@ class GroundAnalysis(Behaviour):
             ArmTo("stowed"),
             GoTo(xy(stand), tol=0.3),
             Face(tp),
-            ArmTo("grind", (tp[0], tp[1], float("nan"))),
+            ArmTo("grind", tp),
             Wait(config.times.ground_s),
             Measure("xrf_ground", (tp[0], tp[1], 0.0), on_result=self.deliver),
             ArmTo("stowed"),

@@ -40,7 +40,7 @@ class RockAnalysis(Behaviour):
         stand = p - u * off
         # Grind the rock's near flank, half a radius in from its centre, near its top.
         tool = p - u * 0.5 * r
-        aim = (float(tool[0]), float(tool[1]), float("nan"))
+        aim = xy(tool)
         return [
             ArmTo("stowed"),
             GoTo(xy(stand), tol=0.25),

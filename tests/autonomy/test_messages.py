@@ -57,7 +57,7 @@ def _samples():
                     {3: ImageResult(3, b"\x89PNG..."), 4: RockComposition(4, {"TiO2": 0.05}),
                      5: GroundSample(5, 0.031)}, np.zeros((0, 2))),
         Observation(0.0, 0.0, 0.0, 0.0),
-        Command(0.5, 0.0, -0.2, ArmPose("grind", (1.0, 2.0, float("nan"))),
+        Command(0.5, 0.0, -0.2, ArmPose("grind", (1.0, 2.0)),
                 [ImageRequest(1, (1.0, 2.0, 0.0)), InstrumentRequest(2, "xrf_ground", (1.0, 2.0, 0.0))], True),
         ReportRequest(tasks=True, task_ids=("a:1", "b:2"), maps=True),
         AgentReport("spot", 10.0, True, ("spot:1",), ((9.5, "spot:1", "exploration"),),
