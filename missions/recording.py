@@ -58,11 +58,8 @@ class RecordingContext:
     mc: Any
     science: tuple[tuple[float, float], float, float]
     events: list[tuple[float, str, str]]
-    #: Pull fresh task snapshots from every agent (the mission's port call).
-    pull_tasks: Callable[[], None]
-    #: Pull fresh map digests from every agent.
-    pull_maps: Callable[[], None]
-    #: Ask every agent (the dead ones too) for a report with these parts; by robot.
+    #: Ask every agent (the dead ones too) for a report with these parts, folded into its
+    #: ledger (the mission's port call); by robot.
     pull: Callable[[ReportRequest], dict[str, AgentReport]] | None = None
     #: The mission's end: the panels' last call there writes every snapshot once more.
     end_s: float | None = None
@@ -231,7 +228,7 @@ def tasks_panel(ctx: RecordingContext, t: float) -> None:
     kind through the annotation context (done and closed ones greyed)."""
     if _once(ctx, "tasks"):
         ctx.rec.annotations("/", task_classes())
-    ctx.pull_tasks()
+    ctx.reports(ReportRequest(tasks=True))
     state: dict = ctx.extra.setdefault("task_state", {})
     for tk in _all_tasks(ctx):
         key = (tk.stage, tk.status, tk.owner)
@@ -400,7 +397,7 @@ def maps_panel(ctx: RecordingContext, t: float) -> None:
     _science(ctx, t)
     if not ctx.due("maps_t", t, MAPS_EVERY_S):
         return
-    ctx.pull_maps()
+    ctx.reports(ReportRequest(maps=True))
     cov = ctx.coverage
     first = cov.first_seen
     img = np.zeros((*first.shape, 3), np.uint8)

@@ -181,8 +181,6 @@ class Mission:
             self.recording = RecordingContext(
                 self.rec, self.scene, world, [r.sim for r in self.robots], self.ledgers,
                 self.coverage, self.mc, self.science, self.events,
-                pull_tasks=lambda: self._pull_all(ReportRequest(tasks=True), alive_only=False),
-                pull_maps=lambda: self._pull_all(ReportRequest(maps=True), alive_only=False),
                 pull=lambda req: {r.name: self._pull(r, req) for r in self.robots},
                 end_s=self.duration,
             )
@@ -295,9 +293,11 @@ class Mission:
             if r.alive or not alive_only:
                 self._pull(r, request)
 
-    def _replicas(self) -> dict[str, list]:
-        """Every live replica (from fresh reports) and mission control's."""
-        self._pull_all(ReportRequest(tasks=True))
+    def _replicas(self, pull: bool = True) -> dict[str, list]:
+        """Every live replica and mission control's (from fresh reports unless the caller
+        has just pulled them)."""
+        if pull:
+            self._pull_all(ReportRequest(tasks=True))
         reps = {r.name: list(r.ledger.tasks) for r in self.robots if r.alive}
         reps[MC] = list(self.mc.db.tasks)
         return reps
@@ -470,12 +470,14 @@ class Mission:
         self._mc_created_seen = len(self.mc.db.created_log)
 
     def _metrics(self, t: float) -> None:
-        # Every robot's map digest (the dead ones' too: what they saw still counts).
-        self._pull_all(ReportRequest(maps=True), alive_only=False)
+        # One report each: every robot's map digest (the dead ones' too: what they saw still
+        # counts) and the live ones' replicas for the checker's snapshot below.
+        for r in self.robots:
+            self._pull(r, ReportRequest(tasks=r.alive, maps=True))
         cov = self.coverage.update(t, [r.ledger.observed for r in self.robots],
                                    [r.ledger.explorer for r in self.robots])
         self._metrics_bookkeeping()
-        self.checker.record_snapshot(t, self._replicas())
+        self.checker.record_snapshot(t, self._replicas(pull=False))
         for t_end in self.faults.link_heal_times + [e for _, e in self.blackouts]:
             if t_end <= t and t_end not in self._heals_seen:
                 self._heals_seen.add(t_end)
