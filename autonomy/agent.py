@@ -296,7 +296,6 @@ class RobotAgent:
         self.analysed_rocks: list[tuple[str, dict]] = []
         self.last_log: list[tuple[str, float, float]] = []
         self.closeups: list[Closeup] = []  # close-up images of rock analyses, for reports
-        self._closeups_seen = 0
         self.map_bytes_sent = 0
         self._exec: Execution | None = None
         self._next_merge = 0.0
@@ -306,7 +305,8 @@ class RobotAgent:
         self._next_node_tick = -math.inf
         self._discs: dict[tuple[int, float], np.ndarray] = {}
         self._now = 0.0
-        self._created_seen = self._completed_seen = self._ground_seen = self._rocks_seen = 0
+        #: How much of each append-only log the reports have handed on already.
+        self._reported: dict[str, int] = {}
         if coordinator is not None:
             # The oracle assigns on each robot's own path costs (straight lines across
             # craters sent robots where they could not go).
@@ -546,6 +546,12 @@ class RobotAgent:
 
     # ------------------------------------------------------------------ report
 
+    def _news(self, name: str, log: list) -> tuple:
+        """The entries of an append-only log not in an earlier report."""
+        seen = self._reported.get(name, 0)
+        self._reported[name] = len(log)
+        return tuple(log[seen:])
+
     def report(self, request: ReportRequest | None = None) -> AgentReport:
         """What the evaluation may know of this robot's mind (the port's third message).
 
@@ -554,15 +560,10 @@ class RobotAgent:
         """
         req = request or ReportRequest()
         db = self.node.db
-        log = db.created_log
-        created = tuple(log[self._created_seen:])
-        self._created_seen = len(log)
-        completed = tuple(self.completed[self._completed_seen:])
-        self._completed_seen = len(self.completed)
-        ground = tuple(self.ground_samples[self._ground_seen:])
-        self._ground_seen = len(self.ground_samples)
-        rocks = tuple(self.analysed_rocks[self._rocks_seen:])
-        self._rocks_seen = len(self.analysed_rocks)
+        created = self._news("created", db.created_log)
+        completed = self._news("completed", self.completed)
+        ground = self._news("ground_samples", self.ground_samples)
+        rocks = self._news("analysed_rocks", self.analysed_rocks)
         executions, self.executions = tuple(self.executions), []
         events, self.events = tuple(self.events), []
         observed = merged = None
@@ -589,8 +590,7 @@ class RobotAgent:
                                ct.bid)
         closeups = ()
         if req.closeups:
-            closeups = tuple(self.closeups[self._closeups_seen:])
-            self._closeups_seen = len(self.closeups)
+            closeups = self._news("closeups", self.closeups)
         terms = self.node.plan_terms()
         path = self.follower.path
         return AgentReport(

@@ -325,6 +325,15 @@ class AgentReport:
     candidates: Candidates | None = None
     closeups: tuple[Closeup, ...] = ()
 
+    #: The parts that hold what is new since the previous report (the rest is state now).
+    NEWS = ("created", "completed", "executions", "events", "ground_samples", "analysed_rocks",
+            "closeups")
+
+    def after(self, earlier: AgentReport) -> AgentReport:
+        """This report with the news of an ``earlier`` one that never reached its reader."""
+        return dataclasses.replace(
+            self, **{f: tuple(getattr(earlier, f)) + tuple(getattr(self, f)) for f in self.NEWS})
+
     def observed_mask(self) -> np.ndarray | None:
         """The own map's observed cells as a boolean grid (None when not in the report)."""
         return self._unpack(self.observed)

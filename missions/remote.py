@@ -198,12 +198,9 @@ def restore_counters(agent, nvm: dict[str, int]) -> None:
     agent.restore_counters(nvm, COUNTER_MARGIN, TASK_ID_MARGIN)
 
 
-_DELTA_FIELDS = ("created", "completed", "executions", "events", "ground_samples", "analysed_rocks")
-
-
 def merge_reports(old: AgentReport, new: AgentReport) -> AgentReport:
-    """``new`` with the since-last-report parts of an ``old`` report that never arrived."""
-    return replace(new, **{f: tuple(getattr(old, f)) + tuple(getattr(new, f)) for f in _DELTA_FIELDS})
+    """``new`` with the news of an ``old`` report that never arrived."""
+    return new.after(old)
 
 
 class AgentServer:

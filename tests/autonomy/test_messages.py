@@ -121,3 +121,16 @@ def test_a_task_node_counts_and_drops_a_port_frame() -> None:
     net.advance(0.1)
     b.tick(0.1, __import__("autonomy.agent_sync", fromlist=["RobotState"]).RobotState(1.0, 0.0))
     assert b.decode_errors["port"] == 1 and len(b.db) == 0
+
+
+def test_a_lost_reports_news_is_carried_by_the_next_one() -> None:
+    import dataclasses
+
+    fields = {f.name for f in dataclasses.fields(AgentReport)}
+    assert set(AgentReport.NEWS) <= fields
+    old = AgentReport("r", 1.0, created=("r:1",), events=(Event(1.0, "r", "x", "a"),),
+                      closeups=("c1",))
+    new = AgentReport("r", 2.0, created=("r:2",), closeups=("c2",), executing="r:2")
+    both = new.after(old)
+    assert both.created == ("r:1", "r:2") and both.closeups == ("c1", "c2")
+    assert len(both.events) == 1 and both.time == 2.0 and both.executing == "r:2"
