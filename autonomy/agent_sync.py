@@ -234,7 +234,7 @@ class TaskNode:
     def plan_candidates(self):
         """The latest plan's depth-1 candidates and their terms
         (:class:`~autonomy.planner.CandidateTerms`), or None; for logging."""
-        return self._plan.candidates
+        return self._plan.candidates()
 
     def create_task(self, kind: str, pos: tuple[float, float],
                     params: dict | None = None, duration: float | None = None) -> Task:

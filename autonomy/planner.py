@@ -32,7 +32,9 @@ higher claim then wins the merge (§2.4).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Protocol
 
 import numpy as np
@@ -96,7 +98,13 @@ class Plan:
 
     steps: list[PlanStep] = field(default_factory=list)
     exact_queries: int = 0
-    candidates: CandidateTerms | None = None
+    #: Makes the depth-1 candidates' terms when asked (logging only: building them for
+    #: thousands of candidates every cycle cost more than the plan itself).
+    candidates_fn: Callable[[], CandidateTerms] | None = None
+
+    def candidates(self) -> CandidateTerms | None:
+        """The depth-1 candidates with their terms (None when the plan had none)."""
+        return self.candidates_fn() if self.candidates_fn is not None else None
 
     @property
     def ids(self) -> list[str]:
@@ -251,7 +259,7 @@ def select_plan(ctx: PlanContext, c: _Cands, depth: int, path: PathCostProvider,
             bonus[cur_i] = hysteresis
         idx_all = np.flatnonzero(alive)
         if d == 0 and m:
-            plan.candidates = _candidate_terms(prof, c, s, db.ids(), ctx.others_max)
+            plan.candidates_fn = partial(_candidate_terms, prof, c, s, db.ids(), ctx.others_max)
         if d == 0 and ctx.locked and cur_i >= 0:
             idx_all = np.array([cur_i])
         if len(idx_all) == 0:
