@@ -48,7 +48,7 @@ from autonomy.follower import PathFollower, wrap_angle
 from autonomy.frontiers import FrontierConfig
 from autonomy.ground_classifier import GroundLayer
 from autonomy.mapping import GridMap, GridSpec, MapConfig
-from autonomy.mapshare import MapShare
+from autonomy.mapshare import MapShare, MapUplink
 from autonomy.messages import (
     AgentReport,
     Candidates,
@@ -65,7 +65,7 @@ from autonomy.messages import (
     Request,
 )
 from autonomy.navigator import Navigator, NavStatus, ThrottledGridPathCost
-from autonomy.network import Transport
+from autonomy.network import MC, Transport
 from autonomy.pathcost import DEFAULT_PATH_COST, PathCostContext, make_path_cost
 from autonomy.pathplan import PlanConfig
 from autonomy.radiation_map import DoseTrack, RadiationConfig
@@ -140,6 +140,8 @@ class AgentConfig:
         kind: The robot kind (risk profiles of the path cost).
         path_cost: The path cost it plans on (:mod:`autonomy.pathcost`).
         targets: The exploration target generator (:mod:`autonomy.targets`).
+        map_uplink: (period s, bytes per frame) of the own map tiles sent to mission control
+            over its narrow link (:class:`autonomy.mapshare.MapUplink`); None: none sent.
     """
 
     robot_id: str
@@ -172,6 +174,7 @@ class AgentConfig:
     kind: str = ""
     path_cost: str = DEFAULT_PATH_COST
     targets: str = DEFAULT_TARGETS
+    map_uplink: tuple[float, int] | None = None
 
 
 #: The parts a running robot can swap (:meth:`RobotAgent.swap`).
@@ -238,6 +241,24 @@ class PlannerPathCost:
         return d
 
 
+def empty_map(cfg: AgentConfig) -> GridMap:
+    """An empty map on the team's grid, with the robots' mapping settings (every robot's own
+    map, and mission control's team map, live on it)."""
+    spec = GridSpec.from_bounds(cfg.map_bounds, cfg.cell)
+    return GridMap(spec, MapConfig(resolution=cfg.cell, mapping_range=cfg.mapping_range,
+                                   max_slope_deg=22.0))
+
+
+def map_layers(gmap: GridMap) -> MapLayers:
+    """A map's elevation and traversability classes, for a recording."""
+    trav = np.zeros(gmap.spec.shape, np.uint8)
+    trav[gmap.observed] = 3
+    fin = np.isfinite(gmap.cost)
+    trav[fin] = np.where(gmap.cost[fin] >= 1.5, 2, 1)
+    return MapLayers(gmap.version, tuple(gmap.spec.origin), float(gmap.spec.resolution),
+                     gmap.elevation.astype(np.float32), trav)
+
+
 class RobotAgent:
     """A robot's autonomy: the coordinator of its maps, task sources, task node, behaviours
     and navigator.
@@ -266,10 +287,10 @@ class RobotAgent:
         # Fail at start, not at the first task of an unknown behaviour.
         for name in sorted({*cfg.behaviours.values(), FALLBACK_BEHAVIOUR}):
             behaviour_class(name)
-        spec = GridSpec.from_bounds(cfg.map_bounds, cfg.cell)
-        mcfg = MapConfig(resolution=cfg.cell, mapping_range=cfg.mapping_range, max_slope_deg=22.0)
-        self.own = GridMap(spec, mcfg)
+        self.own = empty_map(cfg)
+        spec = self.own.spec
         self.share = MapShare(self.id, self.own)
+        self.uplink = MapUplink(self.share, *cfg.map_uplink) if cfg.map_uplink else None
         self.arena_mask = spec.polygon_mask(cfg.arena)
         # Half a metre of clearance from obstacles: a foot on a rock's flank is how a trotting
         # robot trips.
@@ -457,7 +478,7 @@ class RobotAgent:
             for src in self.sources:
                 src.on_scan(self._sources_ctx, window, obs.now)
         for src, channel, payload in self.node.app_inbox:
-            if channel == ACK_CHANNEL and self.comms is not None and src == "mc":
+            if channel == ACK_CHANNEL and self.comms is not None and src == MC:
                 try:
                     self.comms.outbox.ack(list(json.loads(payload)))
                 except (ValueError, TypeError):
@@ -465,6 +486,11 @@ class RobotAgent:
                 continue
             if channel == MAP_CHANNEL:
                 try:
+                    if src == MC:
+                        # Mission control's digest of the tiles it holds of ours.
+                        if self.uplink is not None:
+                            self.uplink.receive_digest(payload)
+                        continue
                     self.share.receive(payload)
                 except ValueError as exc:
                     self.node.decode_errors["map"] += 1
@@ -474,10 +500,13 @@ class RobotAgent:
             self._next_map_send = obs.now + 5.0
             blob = self.share.make_update(max_bytes=48_000)
             if blob is not None:
-                # Map tiles go to the team's robots only: mission control's link is narrow.
+                # Every change goes to the team's robots; mission control's narrow link gets
+                # the slower uplink below.
                 for peer in self.config.team:
                     if peer != self.id:
                         self.map_bytes_sent += self.node.send_app(peer, MAP_CHANNEL, blob, Priority.BULK)
+        if self.uplink is not None and (blob := self.uplink.due(obs.now)) is not None:
+            self.node.send_app(MC, MAP_CHANNEL, blob, Priority.BULK)
 
     # ------------------------------------------------------------------ tick
 
@@ -661,13 +690,7 @@ class RobotAgent:
             merged = np.packbits(self.share.merged.observed.ravel())
         layers = cands = None
         if req.layers:
-            own = self.own
-            trav = np.zeros(own.spec.shape, np.uint8)
-            trav[own.observed] = 3
-            fin = np.isfinite(own.cost)
-            trav[fin] = np.where(own.cost[fin] >= 1.5, 2, 1)
-            layers = MapLayers(own.version, tuple(own.spec.origin), float(own.spec.resolution),
-                               own.elevation.astype(np.float32), trav)
+            layers = map_layers(self.own)
         if req.candidates and (ct := self.node.plan_candidates()) is not None:
             tm = ct.terms
             n = len(ct.task_ids)

@@ -206,12 +206,21 @@ class MapShare:
             max_bytes: Byte budget of the message; tiles that don't fit wait (oldest
                 unsent first next time).
         """
-        dirty = np.argwhere(self.own.tile_version > self._sent_version)
+        blob = self.update_since(self._sent_version, self.max_tiles, max_bytes)
+        if blob is not None:
+            self.bytes_sent += len(blob)
+        return blob
+
+    def update_since(self, sent: np.ndarray, max_tiles: int, max_bytes: int | None) -> bytes | None:
+        """An update of the own tiles newer than ``sent`` (tile versions, updated in place
+        for the tiles it carries), longest-waiting first; None when nothing is newer or not
+        even one tile fits ``max_bytes``."""
+        dirty = np.argwhere(self.own.tile_version > sent)
         if len(dirty) == 0:
             return None
         # Longest-waiting first: lowest sent version relative to the current one.
-        lag = self.own.tile_version[tuple(dirty.T)] - self._sent_version[tuple(dirty.T)]
-        dirty = dirty[np.argsort(-lag, kind="stable")][: self.max_tiles]
+        lag = self.own.tile_version[tuple(dirty.T)] - sent[tuple(dirty.T)]
+        dirty = dirty[np.argsort(-lag, kind="stable")][:max_tiles]
         tiles = [tile_from_map(self.own, self.robot_id, int(ty), int(tx)) for ty, tx in dirty]
         blob = encode_update(self.robot_id, tiles)
         while max_bytes is not None and len(blob) > max_bytes and len(tiles) > 1:
@@ -220,8 +229,7 @@ class MapShare:
         if max_bytes is not None and len(blob) > max_bytes:
             return None
         for t in tiles:
-            self._sent_version[t.ty, t.tx] = t.version
-        self.bytes_sent += len(blob)
+            sent[t.ty, t.tx] = t.version
         return blob
 
     def make_digest(self) -> bytes:
@@ -241,13 +249,7 @@ class MapShare:
         """Apply an update or a digest from a peer; returns the number of tiles applied."""
         self.bytes_received += len(blob)
         if blob[:4] == _DIGEST:
-            _, versions = decode_digest(blob)
-            # An origin missing from the digest means the peer holds none of its tiles.
-            held = versions.get(self.robot_id, np.zeros_like(self._sent_version))
-            if held.shape == self._sent_version.shape:
-                # The peer lacks our newer copies: mark them unsent so they go out again.
-                behind = held < self.own.tile_version
-                self._sent_version[behind] = np.minimum(self._sent_version[behind], held[behind])
+            mark_behind(self._sent_version, self.robot_id, self.own.tile_version, blob)
             return 0
         _, tiles = decode_update(blob)
         touched = []
@@ -328,6 +330,63 @@ class MapShare:
                         cells.append((yy * nx + xx).ravel())
         if cells:
             merged.update_cells(np.concatenate(cells))
+
+
+def mark_behind(sent: np.ndarray, origin: str, current: np.ndarray, digest: bytes) -> None:
+    """Mark as unsent (in ``sent``, in place) the tiles of ``origin`` that a peer's digest
+    shows it holds older copies of, so they go out again."""
+    _, versions = decode_digest(digest)
+    # An origin missing from the digest means the peer holds none of its tiles.
+    held = versions.get(origin, np.zeros_like(sent))
+    if held.shape == sent.shape:
+        behind = held < current
+        sent[behind] = np.minimum(sent[behind], held[behind])
+
+
+class MapUplink:
+    """A robot's own map tiles to mission control, over its narrow, delayed link.
+
+    Mission control's link is ~1/10 of the robots' radio and also carries the task sync, the
+    images and the results, so its map arrives in small frames at a slow rate and lags the
+    robots' (which is what mission control really knows). It keeps its own record of what
+    was sent (independent of the team's), healed by the digests mission control sends back.
+
+    Args:
+        share: The robot's map share (its own map and id).
+        period_s: Seconds between frames.
+        max_bytes: Byte budget of a frame (a frame holds the link for ``max_bytes /
+            bandwidth`` seconds; small frames keep urgent traffic from waiting behind it).
+        max_tiles: Most tiles in a frame.
+    """
+
+    def __init__(self, share: MapShare, period_s: float, max_bytes: int, max_tiles: int = 16) -> None:
+        self.share = share
+        self.period_s = period_s
+        self.max_bytes = max_bytes
+        self.max_tiles = max_tiles
+        self._sent = np.zeros(share.own.tile_shape, np.int64)
+        self._next = 0.0
+        self.bytes_sent = 0
+
+    def due(self, now: float) -> bytes | None:
+        """The next frame when one is due and some own tile is newer than sent, else None."""
+        if now < self._next:
+            return None
+        self._next = now + self.period_s
+        blob = self.share.update_since(self._sent, self.max_tiles, self.max_bytes)
+        if blob is not None:
+            self.bytes_sent += len(blob)
+        return blob
+
+    def receive_digest(self, blob: bytes) -> None:
+        """Mission control's digest: resend what it lacks.
+
+        Raises:
+            ValueError: Not a digest, or malformed.
+        """
+        if blob[:4] != _DIGEST:
+            raise ValueError("mission control's map frame is not a digest")
+        mark_behind(self._sent, self.share.robot_id, self.share.own.tile_version, blob)
 
 
 def coverage_fraction(

@@ -29,6 +29,16 @@ def _seed(text: str) -> int:
         raise argparse.ArgumentTypeError(msg) from None
 
 
+def _live_url(text: str) -> str:
+    """An argparse type: a Rerun viewer's gRPC address."""
+    from sim.recorder import check_live_url
+
+    try:
+        return check_live_url(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _seeds(text: str) -> list[int]:
     """Parse ``1-5`` or ``1,3,7`` (or a mix) into seeds, each in ``0 .. 2**32 - 1``."""
     import re
@@ -143,6 +153,10 @@ def add_subcommands(sub) -> None:
     r.add_argument("--serve-web", action="store_true",
                    help="also serve it live to Rerun's web viewer (headless machine: open the printed "
                         "URL in a browser elsewhere; forward ports 9090 and 9877)")
+    r.add_argument("--connect", metavar="URL", type=_live_url,
+                   help="also stream it live to a Rerun viewer or server already running at URL, "
+                        "e.g. rerun+http://127.0.0.1:9876/proxy (`rerun` on a laptop, with the port "
+                        "forwarded; `rerun --port 9876 --save live.rrd` keeps it headless)")
     r.add_argument("--quiet", action="store_true", help="no progress line or table")
     r.add_argument("--transport", choices=["inprocess", "zenoh"], default="inprocess",
                    help="where the robots' autonomy runs: in this process, or one process per "
@@ -350,6 +364,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         planner=args.planner, duration_s=args.duration, stop_at_coverage=args.stop_at_coverage,
         record=not args.no_record, out_dir=Path(args.out), progress=not args.quiet,
         transport=args.transport, spawn=args.spawn, serve_web=args.serve_web,
+        connect=args.connect,
     )
     summary = run_scenario(scn, opts)
     if not args.quiet:

@@ -22,9 +22,12 @@ from typing import Protocol
 
 import numpy as np
 
+from autonomy.agent import MAP_CHANNEL
 from autonomy.agent_sync import NodeConfig, RobotState, TaskNode
 from autonomy.behaviours import IMAGE_CHANNEL, RESULT_CHANNEL
-from autonomy.codec import Keyring
+from autonomy.codec import Keyring, Priority
+from autonomy.mapping import GridMap
+from autonomy.mapshare import MapShare
 from autonomy.network import MC, Transport
 from autonomy.registry import Registry
 from autonomy.utility import RobotProfile
@@ -95,13 +98,18 @@ class MissionControl:
         sources: Task sources, in order.
         ground_grid_wanted: Whether some robot values ground analysis.
         log: ``log(t, kind, text)`` for the mission log.
+        team_map: An empty map on the team's grid that the robots' map uplinks fill
+            (:class:`autonomy.mapshare.MapUplink`), or None when they send none.
+        map_digest_period_s: Seconds between the digests it sends each robot so that tiles
+            lost on the link are sent again.
     """
 
     def __init__(self, transport: Transport, base: tuple[float, float], team: list[str],
                  keyring: Keyring | None, authorized: set[str], desk: OperatorDesk,
                  arena: np.ndarray, grid_spacing: float, ground_duration_s: float,
                  analysis_duration_s: float, sources: list[MissionControlSource],
-                 ground_grid_wanted: bool, log: Callable[[float, str, str], None]) -> None:
+                 ground_grid_wanted: bool, log: Callable[[float, str, str], None],
+                 team_map: GridMap | None = None, map_digest_period_s: float = 60.0) -> None:
         self.node = TaskNode(MC, RobotProfile(MC, {}), None, transport,
                              NodeConfig(peer_sync_period_s={r: MC_SYNC_PERIOD_S for r in team}),
                              keyring=keyring, authorized=authorized)
@@ -122,6 +130,11 @@ class MissionControl:
         #: link — ``("image", t, task id, robot, image bytes)`` — and the operators'
         #: verdicts — ``("verdict", t, task id, operator, analyse, truth)``; the reader drains it.
         self.image_hook: list[tuple] | None = None
+        #: The team's map as mission control holds it: only what the uplinks delivered.
+        self.team_map = MapShare(MC, team_map) if team_map is not None else None
+        self.team = list(team)
+        self.map_digest_period_s = map_digest_period_s
+        self._next_digest = map_digest_period_s
         for s in sources:
             s.start(self)
 
@@ -144,6 +157,10 @@ class MissionControl:
         self.node.tick(t, RobotState(self.base[0], self.base[1]))
         for src, channel, payload in self.node.app_inbox:
             try:
+                if channel == MAP_CHANNEL:
+                    if self.team_map is not None:
+                        self.team_map.receive(payload)
+                    continue
                 for s in self.sources:
                     if s.on_message(self, t, src, channel, payload):
                         break
@@ -154,6 +171,11 @@ class MissionControl:
                 self.node.decode_errors["app"] += 1
                 self.log(t, "reject", f"mc rejected a {channel} payload from {src}: {exc}")
         self.node.app_inbox.clear()
+        if self.team_map is not None and t >= self._next_digest:
+            self._next_digest = t + self.map_digest_period_s
+            digest = self.team_map.make_digest()
+            for r in self.team:
+                self.node.send_app(r, MAP_CHANNEL, digest, Priority.BULK)
         for s in self.sources:
             s.tick(self, t)
 

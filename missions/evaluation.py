@@ -316,7 +316,7 @@ def comms_term(rec: RunRecord) -> dict:
         rec.mc.decode_errors.values())
     t_end = rec.t_end
     blackout_s = sum(max(0.0, min(e, t_end) - s) for s, e in rec.blackouts if s < t_end)
-    return {
+    out = {
         "messages": stats.get("sent", 0),
         "delivered": stats.get("delivered", 0),
         "bytes": stats.get("bytes_sent", 0),
@@ -325,6 +325,14 @@ def comms_term(rec: RunRecord) -> dict:
         "blackout_s": round(blackout_s, 1),
         "rejected_messages": rejected,
     }
+    team_map = getattr(rec.mc, "team_map", None)
+    if team_map is not None:
+        # How much of what the team mapped mission control holds at the end (its link lags).
+        arena = rec.coverage.arena_mask
+        held = float((team_map.merged.observed & arena).sum() / max(arena.sum(), 1))
+        out["mission_control_map"] = {"arena_fraction": round(held, 4),
+                                      "bytes_received": team_map.bytes_received}
+    return out
 
 
 def reliability_term(rec: RunRecord) -> dict:

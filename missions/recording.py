@@ -33,7 +33,8 @@ from typing import Any
 
 import numpy as np
 
-from autonomy.messages import AgentReport, ReportRequest
+from autonomy.agent import map_layers
+from autonomy.messages import AgentReport, MapLayers, ReportRequest
 from autonomy.registry import Registry
 from autonomy.tasks import Stage, kind_index, kind_names, kind_spec
 from missions.evaluation import CoverageTracker, deposit_from_samples
@@ -148,7 +149,9 @@ def entities(robots: list[str]) -> list[str]:
     out = ["/world/terrain", "/world/arena", "/world/tasks", "/world/paths", "/world/lidar",
            "/world/trails", "/metrics/coverage", "/maps/team/coverage", "/maps/team/frontiers",
            "/maps/team/rock_candidates", "/maps/team/robots", "/maps/team/scale", "/maps/team/legend",
-           "/maps/science/truth", "/maps/science/scale", "/maps/science/robots", "/log"]
+           "/maps/science/truth", "/maps/science/scale", "/maps/science/robots", "/log",
+           "/maps/mc/elevation", "/maps/mc/traversability", "/maps/mc/frontiers",
+           "/maps/mc/rock_candidates", "/maps/mc/robots", "/maps/mc/scale"]
     for r in robots:
         out += [f"/world/robots/{r}", f"/world/trails/{r}", f"/metrics/battery/{r}",
                 f"/metrics/health/{r}", f"/maps/{r}/elevation", f"/maps/{r}/traversability",
@@ -371,8 +374,9 @@ def maps_panel(ctx: RecordingContext, t: float) -> None:
     ground samples and the measured deposit over the hidden truth; a scale bar in each."""
     rec, f = ctx.rec, ctx.frame
     names = [s.name for s in ctx.sims]
+    team_map = getattr(ctx.mc, "team_map", None)
     if _once(ctx, "maps"):
-        for n in [*names, "team", "science"]:
+        for n in [*names, "team", "science", *(["mc"] if team_map is not None else [])]:
             rec.scale_bar(f"maps/{n}/scale", f)
         # The task kinds' legend below the team map (labels from the annotation context).
         kinds = kind_names()
@@ -383,7 +387,7 @@ def maps_panel(ctx: RecordingContext, t: float) -> None:
     # Where the robots are, in every map view (cheap: three labelled points).
     xy = np.array([s.position() for s in ctx.sims])
     cols = [robot_color(s.kind) for s in ctx.sims]
-    for n in ("team", "science"):
+    for n in ("team", "science", *(["mc"] if team_map is not None else [])):
         rec.points2d(f"maps/{n}/robots", t, f.px(xy), colors=cols, radii=4.0, labels=names,
                      show_labels=True, draw_order=40.0)
     for s, p in zip(ctx.sims, f.px(xy), strict=True):
@@ -392,6 +396,8 @@ def maps_panel(ctx: RecordingContext, t: float) -> None:
     # Frontier targets and rock candidates: the team's (all replicas) and each robot's own.
     tasks = _all_tasks(ctx)
     _targets(ctx, "maps/team", t, tasks)
+    if team_map is not None:
+        _targets(ctx, "maps/mc", t, list(ctx.mc.db.tasks))
     for s in ctx.sims:
         _targets(ctx, f"maps/{s.name}", t, ctx.ledgers[s.name].tasks)
     _science(ctx, t)
@@ -407,6 +413,10 @@ def maps_panel(ctx: RecordingContext, t: float) -> None:
     rec.picture("maps/team/coverage", t, f.image(img), draw_order=0.0)
     versions: dict = ctx.extra.setdefault("map_versions", {})
     lo, hi = ctx.extra.setdefault("zrange", _zrange(ctx.world))
+    if team_map is not None and versions.get("mc") != team_map.merged.version:
+        # The team's map as mission control holds it: only the tiles its link delivered.
+        versions["mc"] = team_map.merged.version
+        _map_pictures(ctx, "mc", t, map_layers(team_map.merged), lo, hi)
     for name, rep in ctx.reports(ReportRequest(layers=True, merged=True)).items():
         lay = rep.layers
         if lay is None or versions.get(name) == lay.version:
@@ -418,14 +428,20 @@ def maps_panel(ctx: RecordingContext, t: float) -> None:
             shared = np.zeros((*merged.shape, 4), np.uint8)
             shared[merged & (lay.traversability == 0)] = (170, 190, 255, 110)
             rec.picture(f"maps/{name}/from_others", t, f.image(shared), draw_order=0.5)
-        # Elevation at two cells a pixel and 48 colour levels: a quarter of the PNG, and
-        # the traversability layer above keeps the full resolution.
-        e = lay.elevation
-        e2 = np.repeat(np.repeat(e[::2, ::2], 2, axis=0), 2, axis=1)[: e.shape[0], : e.shape[1]]
-        q = lo + np.round((e2 - lo) / max(hi - lo, 1e-9) * 47) / 47 * (hi - lo)
-        elev = colorize(q, "terrain", lo, hi, nan_color=(20, 20, 24))
-        rec.picture(f"maps/{name}/elevation", t, f.image(elev), draw_order=0.0)
-        rec.picture(f"maps/{name}/traversability", t, f.image(TRAV_RGBA[lay.traversability]), draw_order=1.0)
+        _map_pictures(ctx, name, t, lay, lo, hi)
+
+
+def _map_pictures(ctx: RecordingContext, name: str, t: float, lay: MapLayers, lo: float, hi: float) -> None:
+    """One map's elevation and traversability pictures under ``maps/<name>/``."""
+    f = ctx.frame
+    # Elevation at two cells a pixel and 48 colour levels: a quarter of the PNG, and
+    # the traversability layer above keeps the full resolution.
+    e = lay.elevation
+    e2 = np.repeat(np.repeat(e[::2, ::2], 2, axis=0), 2, axis=1)[: e.shape[0], : e.shape[1]]
+    q = lo + np.round((e2 - lo) / max(hi - lo, 1e-9) * 47) / 47 * (hi - lo)
+    elev = colorize(q, "terrain", lo, hi, nan_color=(20, 20, 24))
+    ctx.rec.picture(f"maps/{name}/elevation", t, f.image(elev), draw_order=0.0)
+    ctx.rec.picture(f"maps/{name}/traversability", t, f.image(TRAV_RGBA[lay.traversability]), draw_order=1.0)
 
 
 def _zrange(world) -> tuple[float, float]:

@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from autonomy.agent import RobotAgent
+from autonomy.agent import RobotAgent, empty_map
 from autonomy.baselines import OracleCoordinator, planner_info
 from autonomy.ground_classifier import GroundClassifier
 from autonomy.messages import Command, ReportRequest
@@ -95,6 +95,7 @@ class RunOptions:
             process per robot, :mod:`missions.remote`).
         spawn: Also stream the recording to a spawned Rerun viewer while it runs.
         serve_web: Also serve it live to Rerun's web viewer (for a headless machine).
+        connect: Also stream it live to the Rerun viewer or server at this gRPC address.
     """
 
     planner: str | None = None
@@ -107,6 +108,7 @@ class RunOptions:
     transport: str = "inprocess"
     spawn: bool = False
     serve_web: bool = False
+    connect: str | None = None
 
 
 @dataclass
@@ -179,7 +181,7 @@ class Mission:
                 Path(opt.out_dir) / "recording.rrd.partial",
                 recording_id=f"{scn.name}-{self.planner}-seed{scn.seed}",
                 blueprint=mission_blueprint([r.name for r in self.robots]),
-                spawn=opt.spawn, serve_web=opt.serve_web,
+                spawn=opt.spawn, serve_web=opt.serve_web, connect=opt.connect,
             )
             if self.rec.live_url:
                 log.warning("recording live at %s", self.rec.live_url)
@@ -286,6 +288,8 @@ class Mission:
             self.arena, scn.science.ground_grid_m, scn.task_times.ground_analysis_s,
             scn.task_times.xrf_measure_s, [make_mc_source(n) for n in names],
             ground_grid_wanted=wanted, log=self._log,
+            team_map=empty_map(next(iter(self.configs.values()))) if (up := scn.comms.map_uplink) else None,
+            map_digest_period_s=up.digest_period_s if up else 60.0,
         )
         self.desk = desk
 

@@ -256,11 +256,27 @@ class RandomBlackouts(_Strict):
     mean_s: Pos = 60.0
 
 
+class MapUplinkSpec(_Strict):
+    """Each robot's own map tiles to mission control, in small frames at a slow rate.
+
+    Mission control's link is narrow (20 kbit/s in ESRIC): a 2 500 B frame every 5 s is a
+    fifth of each robot's link and holds it for 1 s, so claims and images do not wait long
+    behind it. At ~10 B a mapped cell, that is ~50 cells/s a robot: mission control's map
+    lags the robots' (at 10 s it held 22 % of the arena when the team had mapped 55 %).
+    """
+
+    period_s: Pos = 5.0
+    max_bytes: Annotated[int, Field(ge=600, le=100_000)] = 2500
+    digest_period_s: Pos = 60.0
+
+
 class CommsSpec(_Strict):
     """Communication conditions."""
 
     robots: LinkSpec = LinkSpec()
     mission_control: LinkSpec = LinkSpec(latency_s=5.0, bandwidth_bps=20_000.0, loss=0.02)
+    #: The team's map at mission control (None: mission control holds no map).
+    map_uplink: MapUplinkSpec | None = MapUplinkSpec()
     blackouts: list[Window] = Field(default_factory=list)
     random_blackouts: RandomBlackouts = RandomBlackouts()
 

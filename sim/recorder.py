@@ -9,6 +9,7 @@ are logged once. Time is sim time on the ``sim_time`` timeline.
 from __future__ import annotations
 
 import logging
+import re
 import socket
 import struct
 import time
@@ -48,6 +49,29 @@ def _listening(port: int, wait_s: float = 3.0) -> bool:
             if time.monotonic() > end:
                 return False
             time.sleep(0.2)
+
+
+#: A viewer's or server's gRPC address: ``rerun+http://host:port/proxy`` (also
+#: ``rerun://`` and ``rerun+https://``), as ``rerun --connect`` takes it.
+LIVE_URL = re.compile(r"^rerun(\+https?)?://(?P<host>[^/:]+):(?P<port>\d{1,5})/proxy$")
+
+
+def check_live_url(url: str) -> str:
+    """``url`` when it is a viewer's gRPC address, else ValueError saying what is expected."""
+    if not LIVE_URL.match(url):
+        raise ValueError(f"expected a Rerun viewer's address like rerun+http://127.0.0.1:9876/proxy, "
+                         f"got {url!r}")
+    return url
+
+
+def _url_port(url: str) -> int | None:
+    m = LIVE_URL.match(url)
+    return int(m["port"]) if m else None
+
+
+def _url_host(url: str) -> str | None:
+    m = LIVE_URL.match(url)
+    return m["host"] if m else None
 
 
 def decimate(grid: HeightGrid, max_cells: int) -> HeightGrid:
@@ -180,6 +204,7 @@ class Recorder:
         flush_every: float = 300.0,
         spawn: bool = False,
         serve_web: bool = False,
+        connect: str | None = None,
     ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -187,7 +212,8 @@ class Recorder:
         # chunk costs ~2 kB of framing and schema in the file, so logging row by row made
         # the file 3x its data (``rerun rrd stats`` warned of 25x too many chunks). Live, a
         # viewer should see data within a second.
-        tick = 1.0 if (spawn or serve_web) else 120.0
+        live = bool(spawn or serve_web or connect)
+        tick = 1.0 if live else 120.0
         self.rec = rr.RecordingStream(application_id, recording_id=recording_id,
                                       batcher_config=rr.ChunkBatcherConfig(
                                           flush_tick=tick, flush_num_bytes=8 << 20, flush_num_rows=100_000))
@@ -195,9 +221,9 @@ class Recorder:
         self.rec.save(str(self.path), default_blueprint=bp)
         #: Where a live viewer can be found (``--spawn`` / ``--serve-web``), else None.
         self.live_url: str | None = None
-        if spawn or serve_web:
-            self._go_live(bp, spawn, serve_web)
-        self.flush_every = 10.0 if (spawn or serve_web) else flush_every
+        if live:
+            self._go_live(bp, spawn, serve_web, connect)
+        self.flush_every = 10.0 if live else flush_every
         self._last_flush = 0.0
         self._scalars: dict[str, _Series] = defaultdict(_Series)
         self._poses: dict[str, tuple[list[float], list[np.ndarray], list[np.ndarray]]] = {}
@@ -215,10 +241,11 @@ class Recorder:
         self.closing = False
         self.closed = False
 
-    def _go_live(self, bp: rrb.Blueprint, spawn: bool, serve_web: bool) -> None:
+    def _go_live(self, bp: rrb.Blueprint, spawn: bool, serve_web: bool, connect: str | None) -> None:
         """Stream to a viewer as well as to the file (Rerun 0.41: ``set_sinks`` with a
-        ``FileSink`` plus a ``GrpcSink`` to a spawned native viewer, or a
-        ``GrpcServerSink`` that the web viewer served by ``serve_web_viewer`` connects to)."""
+        ``FileSink`` plus a ``GrpcSink`` to a spawned native viewer or to a viewer or
+        server already running at ``connect``, or a ``GrpcServerSink`` that the web viewer
+        served by ``serve_web_viewer`` connects to)."""
         sinks: list = [rr.FileSink(str(self.path))]
         if spawn:
             self.rec.spawn(port=9876, connect=False, hide_welcome_screen=True)
@@ -228,6 +255,14 @@ class Recorder:
             else:  # no display: the viewer did not start; the file is written all the same
                 log.warning("no Rerun viewer came up on port 9876 (no display?); recording to %s only",
                             self.path)
+        if connect:
+            sinks.append(rr.GrpcSink(connect))
+            self.live_url = connect
+            port = _url_port(connect)
+            if port is not None and _url_host(connect) in ("127.0.0.1", "localhost") \
+                    and not _listening(port, wait_s=1.0):
+                log.warning("nothing listens at %s yet; the stream goes there once a viewer does "
+                            "(recording to %s as well)", connect, self.path)
         if serve_web:
             server = rr.GrpcServerSink(port=9877)
             sinks.append(server)
@@ -621,7 +656,8 @@ def mission_blueprint(robots: list[str] | None = None) -> rrb.Blueprint:
     """The mission layout, opening at the end of the recording (following the newest data).
 
     Left: the 3-D world over three tabbed rows of top-down 2-D maps (the team's coverage and
-    the titanium science; each robot's own map; each robot's Fig. 3 utility map). Right:
+    mission control's team map, as its link delivered it; the titanium science; each
+    robot's own map; each robot's Fig. 3 utility map). Right:
     coverage, battery, health, step-1 utility terms and selection optimality over the whole
     mission, the images mission control received with the operators' verdicts and the
     close-ups, and the event log.
@@ -631,6 +667,8 @@ def mission_blueprint(robots: list[str] | None = None) -> rrb.Blueprint:
     world = rrb.Spatial3DView(origin="/world", name="world", overrides={"world/trails": _since_start()})
     team = rrb.Spatial2DView(origin="/", contents=["/maps/team/**"], name="team map: who mapped each cell first",
                              overrides={"maps/team/trails": _since_start()})
+    mc = rrb.Spatial2DView(origin="/", contents=["/maps/mc/**"],
+                           name="mission control: the team's map as its link delivered it")
     science = rrb.Spatial2DView(origin="/", contents=["/maps/science/**"],
                                 name="titanium: samples and measured deposit over the truth")
     own = [rrb.Spatial2DView(origin="/", contents=[f"/maps/{r}/**"], name=f"{r}: own elevation and traversability")
@@ -653,7 +691,7 @@ def mission_blueprint(robots: list[str] | None = None) -> rrb.Blueprint:
         rrb.Horizontal(
             rrb.Vertical(
                 world,
-                rrb.Horizontal(rrb.Tabs(team, science), rrb.Tabs(*own), rrb.Tabs(*fig3)),
+                rrb.Horizontal(rrb.Tabs(team, mc, science), rrb.Tabs(*own), rrb.Tabs(*fig3)),
                 row_shares=[5, 4],
             ),
             rrb.Vertical(

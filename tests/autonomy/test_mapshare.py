@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from autonomy.mapping import GridMap, GridSpec
 from autonomy.mapshare import (
     MapShare,
+    MapUplink,
     coverage_fraction,
     decode_update,
     encode_update,
@@ -162,3 +164,37 @@ def test_merged_view_without_peers_equals_own_map() -> None:
     share.merged.update_derived(None)
     for a, b in zip(before, _raw(share.merged), strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_uplink_fills_mission_controls_map_within_its_byte_budget() -> None:
+    """Mission control's map grows only by the frames its link delivered, each within the
+    frame budget, with its own record of what was sent (the team's is untouched)."""
+    spot = _team()["spot"]
+    mc = MapShare("mc", GridMap.from_bounds(lunar(0).terrain.bounds))
+    up = MapUplink(spot, period_s=5.0, max_bytes=2500)
+    sizes, t = [], 0.0
+    assert up.due(t) is not None and up.due(t + 1.0) is None  # not due again within 5 s
+    t += 5.0
+    while (blob := up.due(t)) is not None:
+        sizes.append(len(blob))
+        mc.receive(blob)
+        t += 5.0
+    assert len(sizes) > 3 and max(sizes) <= 2500
+    assert (spot._sent_version == 0).all()  # the robots' own sending is independent
+    # The first frame was "lost" (never received): mission control lacks those tiles until
+    # its digest asks for them again.
+    assert not mc.merged.observed[spot.own.observed].all()
+    up.receive_digest(mc.make_digest())
+    t += 5.0
+    while (blob := up.due(t)) is not None:
+        mc.receive(blob)
+        t += 5.0
+    assert mc.merged.observed[spot.own.observed].all()
+    assert not mc.merged.observed[~spot.own.observed].any()  # nothing it was not sent
+
+
+def test_uplink_rejects_a_frame_that_is_not_a_digest() -> None:
+    spot = _team()["spot"]
+    up = MapUplink(spot, period_s=5.0, max_bytes=2500)
+    with pytest.raises(ValueError, match="not a digest"):
+        up.receive_digest(spot.make_update())

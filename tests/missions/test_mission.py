@@ -62,6 +62,14 @@ def test_replicas_converge_and_nothing_is_lost(short_run):
     assert rel["converge_s"] is not None and rel["converge_s"] <= 60.0
 
 
+def test_mission_control_holds_only_what_its_link_delivered(short_run):
+    _, s = short_run
+    held = s["comms"]["mission_control_map"]
+    # Its map lags the team's (a narrow link) but holds something after 90 s.
+    assert 0.0 < held["arena_fraction"] < s["coverage"]["final"]
+    assert held["bytes_received"] > 0
+
+
 def test_recording_opens_and_holds_the_entities(short_run):
     out, _ = short_run
     rrd = out / "recording.rrd"

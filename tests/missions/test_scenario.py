@@ -45,6 +45,8 @@ def test_override_changes_value():
         ("duration_s=-5", r"duration_s: expected a positive finite number, got -5"),
         ("planner.name=papr", r"planner\.name: unknown planner 'papr'; expected one of: greedy, "),
         ("world.generator=mars", r"world\.generator: unknown world 'mars'; expected one of: .*lunar"),
+        ("comms.map_uplink.max_bytes=100",
+         r"comms\.map_uplink\.max_bytes: expected a value greater than or equal to 600"),
     ],
 )
 def test_bad_values_name_the_field(override, message):
