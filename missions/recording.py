@@ -18,10 +18,13 @@ Panels that ship (each entity path is listed in :data:`ENTITIES`):
 * ``maps``: top-down 2-D maps with a scale bar: each robot's own elevation and
   traversability map, what it knows only from the others' map tiles (``from_others``), its
   frontier targets and rock candidates (from its own replica),
-  the team's coverage by who mapped each cell first, ground samples and the measured
+  the team's coverage by who mapped each cell first, mission control's team map (only the
+  tiles its narrow link delivered, ``maps/mc``), ground samples and the measured
   deposit over the hidden truth (its own entity, to toggle);
 * ``log``: the mission's event log, and the images mission control received (context
-  images after the delayed link with the operators' verdicts, the Husky's close-ups).
+  images after the delayed link with the operators' verdicts, the Husky's close-ups);
+* ``onboard_camera``: each robot's view ahead from its camera mount every 30 s (JPEG; a
+  software-GL render of the scene costs ~80 ms here, so not more often).
 """
 
 from __future__ import annotations
@@ -160,7 +163,7 @@ def entities(robots: list[str]) -> list[str]:
                 f"/utility/{r}/candidates/total", f"/utility/{r}/candidates/type",
                 f"/utility/{r}/candidates/path", f"/utility/{r}/candidates/battery",
                 f"/utility/{r}/candidates/health", f"/utility/{r}/plan",
-                f"/plots/utility/{r}/total", f"/plots/optimality/{r}"]
+                f"/plots/utility/{r}/total", f"/plots/optimality/{r}", f"/images/onboard/{r}"]
     return out
 
 
@@ -540,6 +543,24 @@ def _images(ctx: RecordingContext, t: float) -> None:
                          + (f"; XRF: {', '.join(f'{k} {v:.1f}' for k, v in comp.items())}" if comp else ""))
 
 
+#: Sim seconds between onboard camera frames of each robot.
+ONBOARD_EVERY_S = 30.0
+
+
+def onboard_panel(ctx: RecordingContext, t: float) -> None:
+    """A low-rate onboard camera per robot: what it sees ahead, from its own camera mount
+    (rendered in the sim for the recording; nothing goes over the robots' links)."""
+    if not ctx.due("onboard_t", t, ONBOARD_EVERY_S):
+        return
+    for s in ctx.sims:
+        if not s.alive:
+            continue
+        img = s.onboard_view()
+        if img is None:  # no OpenGL here: the camera said so in the log once
+            return
+        ctx.rec.photo(f"images/onboard/{s.name}", t, img)
+
+
 register_panel("robots", "fast", robots_panel, builtin=True)
 register_panel("coverage", "slow", coverage_panel, builtin=True)
 register_panel("tasks", "slow", tasks_panel, builtin=True)
@@ -548,3 +569,4 @@ register_panel("lidar", "slow", lidar_panel, builtin=True)
 register_panel("utilities", "slow", utilities_panel, builtin=True)
 register_panel("maps", "slow", maps_panel, builtin=True)
 register_panel("log", "slow", log_panel, builtin=True)
+register_panel("onboard_camera", "slow", onboard_panel, builtin=True)

@@ -59,6 +59,8 @@ ROBOT_SPHERE_M = 0.45
 #: The context image looks at the target's ground point raised this much (m): the rock and
 #: its surroundings fill the frame.
 IMAGE_AIM_ABOVE_GROUND_M = 0.2
+#: The onboard camera looks at the ground this far ahead (m): the path it is about to walk.
+ONBOARD_LOOK_AHEAD_M = 4.0
 #: Within this of the base a robot that asks to charge is docked (m).
 DOCK_RADIUS_M = 2.5
 
@@ -80,13 +82,17 @@ class SharedCamera:
         self._on_unavailable = on_unavailable
 
     def render(self, eye: np.ndarray, target: np.ndarray) -> bytes:
-        """PNG bytes of the view from ``eye`` toward ``target`` (empty without OpenGL)."""
+        """Encoded bytes of the view from ``eye`` toward ``target`` (empty without OpenGL)."""
+        img = self.capture(eye, target)
+        return encode_image(img) if img is not None else b""
+
+    def capture(self, eye: np.ndarray, target: np.ndarray) -> np.ndarray | None:
+        """The RGB view from ``eye`` toward ``target``; None without OpenGL."""
         if self.camera is None:
             self.camera = ContextCamera(self.scene.model)
             if not self.camera.available:
                 self._on_unavailable(f"no context images: {self.camera.reason}")
-        img = self.camera.capture(self.scene.data, eye, target)
-        return encode_image(img) if img is not None else b""
+        return self.camera.capture(self.scene.data, eye, target)
 
     def close(self) -> None:
         """Release the renderer."""
@@ -304,6 +310,17 @@ class RobotSim:
         eye, _ = pose_from_mount(d.xpos[h.base_body], d.xmat[h.base_body].reshape(3, 3), self.caps.camera.pos)
         tz = self.world.ground_height(target[0], target[1]) + IMAGE_AIM_ABOVE_GROUND_M
         return self.camera.render(eye, np.array([target[0], target[1], tz]))
+
+    def onboard_view(self) -> np.ndarray | None:
+        """What its camera sees now: from the mount, ahead along its heading and down to
+        the ground ``ONBOARD_LOOK_AHEAD_M`` away (None without OpenGL)."""
+        d = self.scene.data
+        h = self.handle
+        rot = d.xmat[h.base_body].reshape(3, 3)
+        eye, _ = pose_from_mount(d.xpos[h.base_body], rot, self.caps.camera.pos)
+        fwd = rot[:2, 0] / max(float(np.hypot(*rot[:2, 0])), 1e-9)
+        tx, ty = eye[0] + ONBOARD_LOOK_AHEAD_M * fwd[0], eye[1] + ONBOARD_LOOK_AHEAD_M * fwd[1]
+        return self.camera.capture(eye, np.array([tx, ty, self.world.ground_height(tx, ty)]))
 
     # ------------------------------------------------------------------ body state
 

@@ -558,27 +558,31 @@ class Mission:
                   end="", file=sys.stderr, flush=True)
 
         try:
-            wall = self.runner.run(self.duration, progress)
-        except PhysicsDiverged as exc:
-            # The run ends where physics blew up; what happened until then is reported,
-            # and the summary says why it stopped (the CLI exits non-zero).
-            wall = time.perf_counter() - wall0
-            self.diverged = {"t_s": round(exc.time, 2), "robot": exc.robot, "dof": exc.dof, "what": exc.what}
-            self._log(exc.time, "fault", str(exc))
-            log.error("%s", exc)
+            try:
+                wall = self.runner.run(self.duration, progress)
+            except PhysicsDiverged as exc:
+                # The run ends where physics blew up; what happened until then is reported,
+                # and the summary says why it stopped (the CLI exits non-zero).
+                wall = time.perf_counter() - wall0
+                self.diverged = {"t_s": round(exc.time, 2), "robot": exc.robot, "dof": exc.dof,
+                                 "what": exc.what}
+                self._log(exc.time, "fault", str(exc))
+                log.error("%s", exc)
+            if self.opt.progress:
+                print(file=sys.stderr)
+            t_end = self.runner.time
+            self._metrics(t_end)
+            self.quiesce_s = self._quiesce(t_end)
+            summary = self.summary(t_end, wall)
+            if self.rec is not None:
+                # The panels' last call writes every snapshot once more (the onboard camera
+                # renders, so the renderer is released only after it).
+                for p in panels(list(self.scn.mission.recording), "slow"):
+                    p(self.recording, t_end)
+                self.rec.close(t_end)
+            return summary
         finally:
             self.camera.close()
-        if self.opt.progress:
-            print(file=sys.stderr)
-        t_end = self.runner.time
-        self._metrics(t_end)
-        self.quiesce_s = self._quiesce(t_end)
-        summary = self.summary(t_end, wall)
-        if self.rec is not None:
-            for p in panels(list(self.scn.mission.recording), "slow"):
-                p(self.recording, t_end)
-            self.rec.close(t_end)
-        return summary
 
     def _quiesce(self, t_end: float, max_s: float = 120.0, step: float = 0.5) -> float | None:
         """The final heal, then anti-entropy until every live replica is equal.

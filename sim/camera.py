@@ -68,6 +68,8 @@ class ContextCamera:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+        self.available = False
+        self.reason = "the renderer was closed"
 
 
 def encode_image(img: np.ndarray) -> bytes:

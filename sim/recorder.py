@@ -514,6 +514,11 @@ class Recorder:
         """A uint8 image, PNG-encoded (see :meth:`png`)."""
         self.png(path, t, encode_png(rgb), **kw)
 
+    def photo(self, path: str, t: float, rgb: np.ndarray, quality: int = 70) -> None:
+        """A camera photo, JPEG-encoded (a rendered view of the terrain is a tenth the size
+        of its PNG; maps stay PNG, where exact colours matter)."""
+        self.log(path, t, rr.Image(rgb, color_model="RGB").compress(jpeg_quality=quality))
+
     def annotations(self, path: str, classes: list[tuple[int, str, tuple[int, int, int]]]) -> None:
         """A static annotation context: class id → label and colour (the viewer's legend)."""
         self.rec.log(path, rr.AnnotationContext([rr.AnnotationInfo(id=i, label=lbl, color=c)
@@ -683,9 +688,13 @@ def mission_blueprint(robots: list[str] | None = None) -> rrb.Blueprint:
                      rrb.TextDocumentView(origin="/images/context/caption", name="its task"),
                      rrb.TextLogView(origin="/images/verdicts", name="operators' verdicts"),
                      row_shares=[3, 1, 2]),
-        rrb.Vertical(rrb.Spatial2DView(origin="/", contents=["/images/closeup"], name="rock close-up"),
-                     rrb.TextDocumentView(origin="/images/closeup/caption", name="its analysis"),
-                     row_shares=[3, 1]),
+        rrb.Tabs(
+            rrb.Vertical(rrb.Spatial2DView(origin="/", contents=["/images/closeup"], name="rock close-up"),
+                         rrb.TextDocumentView(origin="/images/closeup/caption", name="its analysis"),
+                         row_shares=[3, 1], name="close-up"),
+            *[rrb.Spatial2DView(origin="/", contents=[f"/images/onboard/{r}"], name=f"{r}: onboard camera")
+              for r in robots],
+        ),
     )
     return rrb.Blueprint(
         rrb.Horizontal(

@@ -89,4 +89,4 @@ mission:
     ground_analysis: ground_analysis
     recharge: recharge
   evaluation: [coverage, robots, tasks, science, comms, reliability]
-  recording: [robots, coverage, tasks, paths, lidar, utilities, maps, log]
+  recording: [robots, coverage, tasks, paths, lidar, utilities, maps, log, onboard_camera]

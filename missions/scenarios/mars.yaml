@@ -78,7 +78,7 @@ mission:
     rock_candidate: context_image
     recharge: recharge
   evaluation: [coverage, robots, tasks, science, comms, reliability]
-  recording: [robots, coverage, tasks, paths, lidar, utilities, maps, log]
+  recording: [robots, coverage, tasks, paths, lidar, utilities, maps, log, onboard_camera]
   # The campaign's drop-ins (shortest / frontier are the ESRIC parts):
   path_cost: risk_aware
   targets: novelty

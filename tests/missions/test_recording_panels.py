@@ -99,6 +99,8 @@ def test_blueprint_is_the_mission_layout(esric300) -> None:
             "operators' verdicts", "claims, conflicts, operators, faults"}
     want |= {f"{r}: own elevation and traversability" for r in ROBOTS}
     want |= {f"{r}: candidates by utility (Fig. 3)" for r in ROBOTS}
+    want |= {f"{r}: onboard camera" for r in ROBOTS}
+    want.add("mission control: the team's map as its link delivered it")
     assert want <= names, want - names
 
 
@@ -146,3 +148,17 @@ def test_compare_and_chaos_pictures(tmp_path) -> None:
                                 "totals": {}}, tmp_path / "chaos.png")):
         data = path.read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 2000
+
+
+def test_onboard_camera_frames_are_jpegs_of_each_robot(chunks) -> None:
+    for r in ROBOTS:
+        rows = sum(c.num_rows for c in chunks[f"/images/onboard/{r}"])
+        assert rows >= 300 // 30, (r, rows)  # every 30 s, and at the end
+    rb = chunks["/images/onboard/spot"][-1].to_record_batch()
+    blob = bytes(rb.column("EncodedImage:blob").to_pylist()[-1][0])
+    assert blob[:3] == b"\xff\xd8\xff"  # JPEG
+
+
+def test_mission_control_map_is_in_its_own_view(chunks) -> None:
+    rows = sum(c.num_rows for c in chunks["/maps/mc/elevation"])
+    assert rows >= 3  # it changes as the uplinks arrive: snapshots every 120 s and at the end
