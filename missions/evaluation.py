@@ -47,6 +47,8 @@ class CoverageTracker:
         self.arena = arena
         self.arena_mask = spec.polygon_mask(arena)
         self.first_seen = np.full(spec.shape, -1, np.int8)
+        #: Sim time each cell was first seen (NaN: not yet).
+        self.first_seen_t = np.full(spec.shape, np.nan, np.float32)
         self.curve: list[tuple[float, float]] = [(0.0, 0.0)]
         #: Explorer overlap when coverage first reached 99 % (None until then).
         self.overlap_at_t99: float | None = None
@@ -56,6 +58,7 @@ class CoverageTracker:
         for i, obs in enumerate(masks):
             new = obs & (self.first_seen < 0)
             self.first_seen[new] = i
+            self.first_seen_t[new] = t
         cov = coverage_fraction(masks, self.arena, self.spec)
         self.curve.append((round(t, 2), round(float(cov), 5)))
         if self.overlap_at_t99 is None and cov >= 0.99:
@@ -99,6 +102,9 @@ class RunRecord:
     effort: EffortTracker | None = None
     #: The mission log, (t, kind, text) (terms that count logged events read it).
     events: list = field(default_factory=list)
+    #: When the first scheduled fault struck (None: none did); area shares are also
+    #: reported for what was mapped after it (who took over the work).
+    first_fault_s: float | None = None
 
     @cached_property
     def reliability(self) -> dict:
@@ -222,6 +228,10 @@ def robots_term(rec: RunRecord) -> dict:
     cov = rec.coverage
     arena_cells = max(int(cov.arena_mask.sum()), 1)
     cell_m2 = float(cov.spec.resolution) ** 2
+    after = None
+    if rec.first_fault_s is not None:
+        # Cells first seen after the fault (NaN compares False: never-seen cells are out).
+        after = cov.arena_mask & (cov.first_seen_t >= rec.first_fault_s)
     robots = {}
     for i, s in enumerate(rec.sims):
         led = rec.ledgers[s.name]
@@ -243,6 +253,10 @@ def robots_term(rec: RunRecord) -> dict:
             "alive": s.alive,
             "map_bytes_sent": led.map_bytes_sent,
         }
+        if after is not None:
+            n_after = int(after.sum())
+            robots[s.name]["area_share_after_fault"] = (
+                round(int((after & (cov.first_seen == i)).sum()) / n_after, 4) if n_after else None)
     return robots
 
 

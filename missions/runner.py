@@ -632,6 +632,7 @@ class Mission:
             blackouts=self.blackouts, intruders=self.intruders, quiesce_s=self.quiesce_s,
             effort=self.effort,
             events=self.events,
+            first_fault_s=min((f["at_s"] for f in self.faults.history), default=None),
         )
         terms = evaluate(record, list(scn.mission.evaluation))
         return {

@@ -169,3 +169,20 @@ def test_a_physics_blow_up_ends_the_run_with_its_summary(tmp_path) -> None:
     assert bad is not None and bad["robot"] == "spot" and 1.0 <= bad["t_s"] < 1.5
     assert s["sim_s"] < 2.0  # stopped there, not reset to 0 and run on
     assert any("physics diverged" in text for _, kind, text in m.events if kind == "fault")
+
+
+def test_area_shares_after_the_first_fault_count_only_what_was_mapped_after_it(faulted) -> None:
+    s = faulted["summary"]
+    m = faulted["m"]
+    robots = s["robots"]
+    after = [robots[r.name]["area_share_after_fault"] for r in m.robots]
+    assert all(a is not None for a in after)
+    assert sum(after) == pytest.approx(1.0, abs=1e-3)  # every cell mapped after it, once
+    # ANYmal died at 6 s, right after the first fault (2 s): it mapped little after it, and
+    # less of the after-fault area than of the whole run's.
+    anymal = robots["anymal"]
+    assert anymal["area_share_after_fault"] < max(after)
+    cov = m.coverage
+    seen = cov.first_seen >= 0
+    assert np.isfinite(cov.first_seen_t[seen]).all() and np.isnan(cov.first_seen_t[~seen]).all()
+    assert cov.first_seen_t[seen].max() <= END_S + 1e-6
