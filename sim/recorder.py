@@ -12,6 +12,7 @@ import logging
 import re
 import socket
 import struct
+import sys
 import time
 import zlib
 from collections import defaultdict
@@ -248,7 +249,11 @@ class Recorder:
         served by ``serve_web_viewer`` connects to)."""
         sinks: list = [rr.FileSink(str(self.path))]
         if spawn:
-            self.rec.spawn(port=9876, connect=False, hide_welcome_screen=True)
+            # The viewer that came with rerun-sdk, beside this Python: a venv run without
+            # activating it has no `rerun` on PATH.
+            beside = Path(sys.executable).with_name("rerun")
+            rr.spawn(port=9876, connect=False, hide_welcome_screen=True, recording=self.rec,
+                     executable_path=str(beside) if beside.exists() else None)
             if _listening(9876):
                 sinks.append(rr.GrpcSink("rerun+http://127.0.0.1:9876/proxy"))
                 self.live_url = "rerun+http://127.0.0.1:9876/proxy"

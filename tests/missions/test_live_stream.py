@@ -5,6 +5,8 @@ arrives; a viewer on a laptop would show the same stream."""
 
 from __future__ import annotations
 
+import os
+import signal
 import socket
 import subprocess
 import sys
@@ -44,13 +46,16 @@ def _wait_listening(port: int, proc: subprocess.Popen, wait_s: float = 20.0) -> 
 def receiver(tmp_path):
     port = _free_port()
     live = tmp_path / "live.rrd"
+    # Its own process group: the `rerun` script starts the real binary as a child, and
+    # stopping only the script would leave the server running.
     proc = subprocess.Popen([str(RERUN), "--port", str(port), "--save", str(live)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
     try:
         _wait_listening(port, proc)
         yield f"rerun+http://127.0.0.1:{port}/proxy", live
     finally:
-        proc.terminate()
+        os.killpg(proc.pid, signal.SIGTERM)
         proc.wait(timeout=10)
 
 
