@@ -51,7 +51,7 @@ class HealthConfig:
     healthy_saturation: float = 0.2
     error_gain: float = 1.5
     effort_gain: float = 1.5
-    saturation_gain: float = 2.0
+    saturation_gain: float = 3.0
     saturated_at: float = 0.95
     floor: float = 0.05
     min_speed: float = 0.15

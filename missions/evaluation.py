@@ -247,6 +247,10 @@ def robots_term(rec: RunRecord) -> dict:
             "battery_min": round(s.battery_min, 4),
             "battery_end": round(s.battery.charge, 4),
             "health_end": round(s.health.health, 3),
+            "health_min": round(s.health_min, 3),
+            # The share of its scored time it read healthy (≥ 0.9): normal gait and turning
+            # must not read as damage.
+            "healthy_fraction": round(s.healthy_s / s.health_time_s, 4) if s.health_time_s > 0 else None,
             "falls": s.falls,
             "recoveries": s.recoveries,
             "time_down_s": round(s.down_s, 1),

@@ -59,6 +59,8 @@ ROBOT_SPHERE_M = 0.45
 #: The context image looks at the target's ground point raised this much (m): the rock and
 #: its surroundings fill the frame.
 IMAGE_AIM_ABOVE_GROUND_M = 0.2
+#: Health at or above this reads as "healthy" (issue 12: ≥ 0.9 for 95 % of a run).
+HEALTHY = 0.9
 #: The onboard camera looks at the ground this far ahead (m): the path it is about to walk.
 ONBOARD_LOOK_AHEAD_M = 4.0
 #: Within this of the base a robot that asks to charge is docked (m).
@@ -150,6 +152,10 @@ class RobotSim:
         self.charging = False
         self.cmd_speed = 0.0
         self.alive = True
+        #: Time alive with health scored, time of it at ``HEALTHY`` or above, the lowest.
+        self.health_time_s = 0.0
+        self.healthy_s = 0.0
+        self.health_min = 1.0
         self.falls = 0
         self.recoveries = 0
         self.down_s = 0.0  # time spent fallen (a recovered fall is a delay, not a loss)
@@ -364,6 +370,10 @@ class RobotSim:
         tracked = getattr(h.controller, "command", None)
         cmd = self.cmd_speed if tracked is None else float(math.hypot(tracked[0], tracked[1]))
         self.health.update(dt, cmd, speed, effort, fallen, lost, load)
+        self.health_time_s += dt
+        if self.health.health >= HEALTHY:
+            self.healthy_s += dt
+        self.health_min = min(self.health_min, self.health.health)
         near_base = math.dist(xy, self.base) < DOCK_RADIUS_M
         if self.charging and near_base:
             self.battery.recharge(dt)

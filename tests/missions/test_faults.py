@@ -186,3 +186,10 @@ def test_area_shares_after_the_first_fault_count_only_what_was_mapped_after_it(f
     seen = cov.first_seen >= 0
     assert np.isfinite(cov.first_seen_t[seen]).all() and np.isnan(cov.first_seen_t[~seen]).all()
     assert cov.first_seen_t[seen].max() <= END_S + 1e-6
+
+
+
+def test_the_summary_says_how_long_a_damaged_robot_read_healthy(faulted) -> None:
+    spot = faulted["summary"]["robots"]["spot"]
+    assert spot["health_min"] < 0.9
+    assert spot["healthy_fraction"] is not None and spot["healthy_fraction"] < 1.0

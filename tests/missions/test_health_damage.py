@@ -1,0 +1,40 @@
+"""Issue 12's health floor in physics: a leg with 60 % torque loss reads ≤ 0.7 within 30 s,
+while the healthy robots beside it read healthy (≥ 0.9) for ≥ 95 % of the run."""
+
+from __future__ import annotations
+
+import pytest
+
+from missions.runner import Mission, RunOptions
+from missions.scenario import FaultSpec, load_scenario
+
+DAMAGE_S = 30.0  # Spot walks by then: standing still is not scored
+END_S = DAMAGE_S + 31.0
+
+
+@pytest.fixture(scope="module")
+def damaged():
+    scn = load_scenario("esric", ["seed=1"])
+    scn = scn.model_copy(update={"faults": [
+        FaultSpec(kind="actuator_damage", at_s=DAMAGE_S, robot="spot", severity=0.6)]})
+    m = Mission(scn, RunOptions(duration_s=END_S, record=False))
+    trace: list[tuple[float, float]] = []
+    m.runner.every("health_trace", 1.0, lambda t: trace.append((t, m.robots[0].sim.health.health)),
+                   phase=0.05)
+    return m.run(), trace
+
+
+def test_a_weakened_leg_reads_as_damage_within_30_s(damaged) -> None:
+    _, trace = damaged
+    before = [h for t, h in trace if t < DAMAGE_S]
+    after = [h for t, h in trace if DAMAGE_S < t <= DAMAGE_S + 30.0]
+    assert min(before) >= 0.9
+    assert min(after) <= 0.7
+
+
+def test_the_healthy_robots_beside_it_read_healthy(damaged) -> None:
+    summary, _ = damaged
+    for name in ("anymal", "husky"):
+        r = summary["robots"][name]
+        assert r["healthy_fraction"] >= 0.95, (name, r["healthy_fraction"])
+    assert summary["robots"]["spot"]["healthy_fraction"] < 0.95
