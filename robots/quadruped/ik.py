@@ -22,6 +22,7 @@ parameter arrays of shape ``(4,)``, so one call serves the four legs without Pyt
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -58,6 +59,7 @@ class LegGeometry:
     ck_a: np.ndarray = field(init=False, repr=False)
     ck_b: np.ndarray = field(init=False, repr=False)
     a12: np.ndarray = field(init=False, repr=False)
+    legs: tuple = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -72,6 +74,13 @@ class LegGeometry:
         set_(self, "ck_a", 1.0 / (2 * self.l1 * self.l2))
         set_(self, "ck_b", (self.l1**2 + self.l2**2) / (2 * self.l1 * self.l2))
         set_(self, "a12", self.a1 - self.a2)
+        # The same constants per leg as Python floats, for the scalar IK (leg_ik_torque):
+        # (hfe x, y, z, d, d², r²min, r²max, ck_a, ck_b, knee_sign, l1, l2, a1, a12).
+        cols = [self.hfe[0], self.hfe[1], self.hfe[2], self.d, self.d2, self.r2min,
+                self.r2max, self.ck_a, self.ck_b, self.knee_sign, self.l1, self.l2, self.a1,
+                self.a12]
+        set_(self, "legs", tuple(zip(*(np.broadcast_to(np.asarray(c, float), (4,)).tolist()
+                                        for c in cols), strict=True)))
 
 
 def leg_fk(geo: LegGeometry, q: np.ndarray) -> np.ndarray:
@@ -118,6 +127,82 @@ def leg_ik_torque(
     out: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Leg IK, and the joint torques ``J(q)^T force`` at the solution, in one pass.
+
+    The controller needs both every tick; sharing the trigonometry (and using that, for a
+    reachable target, the foot *is* at the target, so the Jacobian's entries are the
+    target's coordinates) keeps this to a few dozen operations per leg.
+
+    Speed: on four legs a numpy call costs more than the arithmetic it does, so this runs
+    the legs one by one on Python floats. Every operation is the one (and in the order) of
+    :func:`leg_ik_torque_reference`; ``math``'s sin/cos/atan2/sqrt are the C library's, as
+    numpy's float64 loops are here, so the results are bit-identical to it (tested).
+
+    Args:
+        geo: Leg geometry.
+        p: (3, 4) foot targets in the base frame.
+        force: ``(fx, fy, fz)``, each (4,) (arrays or sequences): force at each foot in
+            the base frame, or None.
+        out: Optional (3, 4) array to write the joint angles into.
+
+    Returns:
+        ``(q, tau)``: (3, 4) joint angles and (3, 4) torques (None without ``force``).
+    """
+    px, py, pz = p.tolist()
+    if force is not None:
+        fxs, fys, fzs = (f.tolist() if isinstance(f, np.ndarray) else f for f in force)
+    sqrt, atan2, sin, cos = math.sqrt, math.atan2, math.sin, math.cos
+    qa: list[float] = []
+    qb: list[float] = []
+    qc: list[float] = []
+    ta: list[float] = []
+    tb: list[float] = []
+    tc: list[float] = []
+    for i, (hx, hy, hz, d, d2, r2min, r2max, cka, ckb, ks, l1, l2, a1, a12) in enumerate(geo.legs):
+        x = px[i] - hx
+        y = py[i] - hy
+        z = pz[i] - hz
+        # ``not v < c`` keeps a NaN as np.maximum does (and np.minimum with ``>``).
+        ll2 = y * y + z * z - d2
+        ll2 = ll2 if not ll2 < 1e-6 else 1e-6
+        ll = sqrt(ll2)
+        q1 = atan2(z, y) - atan2(-ll, d)
+        r2 = x * x + ll2
+        r2 = r2 if not r2 < r2min else r2min
+        r2 = r2 if not r2 > r2max else r2max
+        cos_k = r2 * cka - ckb
+        sin_k = ks * sqrt(1.0 - cos_k * cos_k)
+        rel = atan2(sin_k, cos_k)
+        t1 = atan2(-x, ll) - atan2(l2 * sin_k, l1 + l2 * cos_k)
+        qa.append(q1)
+        qb.append(t1 - a1)
+        qc.append(rel + a12)
+        if force is not None:
+            fx, fy, fz = fxs[i], fys[i], fzs[i]
+            f_perp = cos(q1) * fz - sin(q1) * fy
+            t2 = t1 + rel
+            ta.append(y * fz - z * fy)
+            tb.append(-(x * f_perp + ll * fx))
+            tc.append(l2 * (sin(t2) * f_perp - cos(t2) * fx))
+    if out is None:
+        q = np.array((qa, qb, qc))
+    else:
+        q = out
+        q[:] = (qa, qb, qc)
+    if force is None:
+        return q, None
+    return q, np.array((ta, tb, tc))
+
+
+def leg_ik_torque_reference(
+    geo: LegGeometry,
+    p: np.ndarray,
+    force: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+    out: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """:func:`leg_ik_torque` in numpy on (3, 4) arrays: the reference it is tested against
+    (bit for bit, tests/robots/test_trot_reference.py).
+
+    Leg IK, and the joint torques ``J(q)^T force`` at the solution, in one pass.
 
     The controller needs both every tick; sharing the trigonometry (and using that, for a
     reachable target, the foot *is* at the target, so the Jacobian's entries are the
