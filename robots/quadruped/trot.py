@@ -222,6 +222,11 @@ class TrotController:
             blind (footholds from the plane through the current feet).
     """
 
+    #: Run the per-leg Python-float versions of the hot numpy code (bit-identical to it:
+    #: tests/robots/test_trot_reference.py runs both and compares every qpos and ctrl).
+    #: False runs the numpy reference, kept in :meth:`step` and beside it.
+    fast_paths: bool = True
+
     def __init__(
         self,
         model: mujoco.MjModel,
@@ -529,6 +534,76 @@ class TrotController:
         out[mk] = f
         return out
 
+    def _swing_targets(self, swing: int, r00: float, r10: float, u: float, s_a: float,
+                       s_b: float, t_swing: float, t_stance: float, cvx_w: float,
+                       cvy_w: float, cwz: float, vx_w: float, vy_w: float, wz_w: float,
+                       px: float, py: float, plane: tuple[float, ...],
+                       caution: Caution | None) -> np.ndarray:
+        """(3, 4) world foot targets: swing feet on their paths, stance feet at their
+        footholds. The reference's numpy on (2, 4) arrays, leg by leg on Python floats
+        (a numpy call on four numbers costs more than its arithmetic): the same operations
+        in the same order, so bit-identical; the matrix products and ``hypot`` stay numpy
+        calls (BLAS fuses multiply-adds; libm's hypot is not ``math.hypot``).
+        """
+        p = self.params
+        # Nominal foot (under the hip) in world for the actual heading, and the hip
+        # velocities (actual and commanded): v + w × r.
+        h = math.hypot(r00, r10)
+        cyw, syw = r00 / h, r10 / h
+        nom = self._nominal_xy
+        if p.steep_widen and u > 0.0:
+            nom = nom + (u * p.steep_widen) * self._widen_dir
+        rx, ry = (np.array([[cyw, -syw], [syw, cyw]]) @ nom).tolist()
+        s = (s_a, s_b, s_b, s_a)
+        k = p.k_raibert
+        kv = 0.5 * t_stance + k
+        # Raibert: land at hip(touchdown) + v_hip T_st / 2 + k (v_hip - v_hip,cmd).
+        ox: list[float] = []
+        oy: list[float] = []
+        for i in range(4):
+            perp_x, perp_y = -ry[i], rx[i]  # z × r
+            kt = (1.0 - s[i]) * t_swing - k
+            ox.append((perp_x * cwz + cvx_w) * kt + (perp_x * wz_w + vx_w) * kv)
+            oy.append((perp_y * cwz + cvy_w) * kt + (perp_y * wz_w + vy_w) * kv)
+        on = np.hypot(ox, oy).tolist()
+        cap = p.step_cap
+        ax: list[float] = []
+        ay: list[float] = []
+        for i in range(4):
+            # np.minimum(1.0, cap / np.maximum(on, 1e-9)), NaN kept as numpy keeps it.
+            n = on[i] if not on[i] < 1e-9 else 1e-9
+            f = cap / n
+            f = 1.0 if f >= 1.0 else f
+            ox[i] *= f
+            oy[i] *= f
+            ax.append(rx[i] + px)
+            ay.append(ry[i] + py)
+        lxy = np.array((ax, ay))
+        lxy += (ox, oy)
+        lzs = self._landing_height(lxy, plane, np.array((ax, ay))).tolist()
+        lxs, lys = lxy.tolist()
+        lifts = (self._lift if caution is None else self._lift + caution.lift()).tolist()
+        stx, sty, stz = self._swing_start.tolist()
+        tx, ty, tz = self._foothold.tolist()
+        depth = p.land_depth
+        inv_d = 1.0 / p.descend_at
+        inv_2pi = 1.0 / _TWO_PI
+        sin = math.sin
+        for i in range(4):
+            if not swing >> i & 1:
+                continue
+            si = s[i]
+            # Cycloid horizontally (zero speed at both ends), lift on top of the blend;
+            # the vertical profile runs ahead of the horizontal one (``descend_at``).
+            sv = si * inv_d
+            sv = sv if not sv > 1.0 else 1.0
+            b = si - sin(_TWO_PI * si) * inv_2pi
+            bv = sv - sin(_TWO_PI * sv) * inv_2pi
+            tx[i] = stx[i] + (lxs[i] - stx[i]) * b
+            ty[i] = sty[i] + (lys[i] - sty[i]) * b
+            tz[i] = stz[i] + ((lzs[i] - depth) - stz[i]) * bv + lifts[i] * sin(math.pi * sv)
+        return np.array((tx, ty, tz))
+
     def _landing_height(self, lxy: np.ndarray, plane: tuple[float, ...],
                         anchor: np.ndarray) -> np.ndarray:
         """Ground height (+ foot radius) under the landing points; cached per leg, since a
@@ -807,7 +882,12 @@ class TrotController:
 
         # --- targets in the world: stance feet where they landed, swing feet on their path
         fh = self._foothold
-        if swing:
+        if swing and self.fast_paths:
+            target = self._swing_targets(swing, r00, r10, u, s_a, s_b, t_swing, t_stance,
+                                         cvx_w, cvy_w, cwz, vx_w, vy_w, wz_w, px, py, plane,
+                                         caution)
+        elif swing:
+            # The numpy reference of _swing_targets (``fast_paths`` off; tested bit for bit).
             # Nominal foot (under the hip) in world for the actual heading, and the hip
             # velocities (actual and commanded): v + w × r.
             cyw, syw = r00 / math.hypot(r00, r10), r10 / math.hypot(r00, r10)

@@ -1,0 +1,81 @@
+"""The trot's fast paths against their numpy reference, bit for bit (like MuJoCo's
+rollout_test against its Python loop).
+
+``leg_ik_torque`` and ``TrotController._swing_targets`` run the legs one by one on Python
+floats for speed; ``leg_ik_torque_reference`` and the numpy block in ``TrotController.step``
+(``fast_paths = False``) are the code they replaced. Both must give the same doubles: any
+difference, one ulp included, would change every later step of a chaotic contact
+simulation, and ESRIC's decisions with it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import robots.quadruped.trot as trot
+from robots.anymal.constants import DIMS as ANYMAL_DIMS
+from robots.quadruped.ik import leg_ik_torque, leg_ik_torque_reference
+from robots.quadruped.trot import TrotController
+from robots.spot.constants import DIMS as SPOT_DIMS
+from sim.drive import Segment, goal_at
+from sim.runner import Runner
+from sim.scene import Placement, build_scene
+from worlds.generators import make_world
+
+# Walk, turn at speed both ways, turn in place, stop: every branch of the swing and the
+# stance code (lift-off, early touchdown, probing, winding down) runs in a few seconds.
+SCHEDULE = [Segment(0.0, 0.8, 0.0, 0.5), Segment(1.5, 1.0, 0.1, -0.6),
+            Segment(3.0, 0.0, 0.0, 1.0), Segment(4.0, 0.5, -0.2, 0.0), Segment(4.8, 0.0)]
+SECONDS = 5.5
+
+
+@pytest.mark.parametrize("dims", [SPOT_DIMS, ANYMAL_DIMS], ids=["spot", "anymal"])
+def test_leg_ik_torque_matches_reference(dims) -> None:
+    geo = dims.geometry()
+    nominal = dims.stand_feet()
+    rng = np.random.default_rng(3)
+    for k in range(3000):
+        # Near the stance pose, and far off it (unreachable: stretched or folded legs).
+        p = nominal + rng.normal(scale=0.05 if k % 2 else 0.5, size=(3, 4))
+        force = tuple(rng.normal(scale=150.0, size=(3, 4)))
+        q, tau = leg_ik_torque(geo, p, force)
+        q_ref, tau_ref = leg_ik_torque_reference(geo, p, force)
+        assert q.tobytes() == q_ref.tobytes(), k
+        assert tau.tobytes() == tau_ref.tobytes(), k
+        assert leg_ik_torque(geo, p, None)[0].tobytes() == q_ref.tobytes()
+
+
+def _rollout(robot: str, fast: bool, monkeypatch: pytest.MonkeyPatch) -> tuple[np.ndarray, ...]:
+    """qpos and ctrl after every control tick of ``robot`` on the rock field."""
+    with monkeypatch.context() as mp:
+        if not fast:
+            mp.setattr(TrotController, "fast_paths", False)
+            mp.setattr(trot, "leg_ik_torque", leg_ik_torque_reference)
+        world = make_world("rocks", 0)
+        scene = build_scene(world, [Placement(robot, robot, 0.0, 0.0, 0.4)])
+        ctrl = scene.robots[0].controller
+        runner = Runner(scene)
+        runner.every("goal", runner.control_dt,
+                     lambda t: ctrl.set_goal(*[getattr(goal_at(SCHEDULE, t), k)
+                                               for k in ("vx", "vy", "wz")]))
+        qpos, act = [], []
+        while runner.time < SECONDS:
+            runner.tick()
+            qpos.append(scene.data.qpos.copy())
+            act.append(scene.data.ctrl.copy())
+        assert not ctrl.fallen
+        return np.array(qpos), np.array(act), np.array([ctrl.falls])
+
+
+@pytest.mark.parametrize("robot", ["spot", "anymal"])
+def test_trot_rollout_matches_reference(robot: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    fast = _rollout(robot, True, monkeypatch)
+    ref = _rollout(robot, False, monkeypatch)
+    # The robot really walked and turned (a frozen robot would match trivially).
+    assert np.linalg.norm(fast[0][-1, :2] - fast[0][0, :2]) > 1.0
+    for name, a, b in zip(("qpos", "ctrl", "falls"), fast, ref, strict=True):
+        assert a.shape == b.shape
+        bad = np.flatnonzero((a != b).any(axis=tuple(range(1, a.ndim))))
+        assert len(bad) == 0, f"{name} differs first at tick {bad[0] if len(bad) else None}"
+        assert a.tobytes() == b.tobytes(), name
