@@ -196,11 +196,12 @@ def bench_sim(
     """Real-time factors of bare physics and of physics + controllers, measured interleaved.
 
     The team first walks for 2 s so contacts are realistic. Then blocks of
-    ``block_ticks`` control periods alternate: the full stack from a saved state, then bare
-    ``mj_step`` from the same state with the controls frozen. Alternating blocks puts both
-    measurements under the same machine load. The factors come from the median block
-    (this machine is shared: a block that another process interrupted is an outlier, and
-    a median ignores it where a total would not); the totals are reported beside them.
+    ``block_ticks`` control periods alternate: the full stack, then bare ``mj_step`` on a
+    copy of the data as it was at the stack block's start (the controls frozen there).
+    Alternating blocks puts both measurements under the same machine load. The factors
+    come from the median block (this machine is shared: a block that another process
+    interrupted is an outlier, and a median ignores it where a total would not); the
+    totals are reported beside them.
 
     Args:
         seconds: Sim seconds measured (after the 2 s warm-up).
@@ -214,26 +215,25 @@ def bench_sim(
     runner = Runner(scene)
     runner.run(2.0)
     m, d = scene.model, scene.data
-    kind = mujoco.mjtState.mjSTATE_INTEGRATION
-    size = mujoco.mj_stateSize(m, kind)
-    state = np.empty(size)
-    after = np.empty(size)
+    # The bare-physics blocks run on a copy of the data: restoring the stack's own data
+    # from a saved state left its kinematics and sensors (derived, not state) at the bare
+    # block's end, and the controllers' first tick read those — ANYmal fell at 3.7 s of
+    # every run, so the stack measured a fallen robot. On a copy the stack runs on as in
+    # a real run, and each bare block still starts from the stack block's start state.
+    bare = mujoco.MjData(m)
     stack_blocks: list[float] = []
     pure_blocks: list[float] = []
     block_s = block_ticks * runner.control_dt
     while len(stack_blocks) * block_s < seconds - 1e-9:
-        mujoco.mj_getState(m, d, state, kind)
+        mujoco.mj_copyData(bare, m, d)
         t0 = time.perf_counter()
         for _ in range(block_ticks):
             runner.tick()
         stack_blocks.append(time.perf_counter() - t0)
-        mujoco.mj_getState(m, d, after, kind)
-        mujoco.mj_setState(m, d, state, kind)
         t0 = time.perf_counter()
         for _ in range(block_ticks):
-            mujoco.mj_step(m, d, runner.substeps)
+            mujoco.mj_step(m, bare, runner.substeps)
         pure_blocks.append(time.perf_counter() - t0)
-        mujoco.mj_setState(m, d, after, kind)
     sim_s = len(stack_blocks) * block_s
     stack_med = float(np.median(stack_blocks))
     pure_med = float(np.median(pure_blocks))
