@@ -93,6 +93,13 @@ class Runner:
         self._bad = {W.mjWARN_BADQPOS: "qpos", W.mjWARN_BADQVEL: "qvel",
                      W.mjWARN_BADQACC: "qacc", W.mjWARN_BADCTRL: "ctrl"}
         self._bad_seen = {k: int(scene.data.warning[k].number) for k in self._bad}
+        self._bind_warnings(scene.data)
+
+    def _bind_warnings(self, data: mujoco.MjData) -> None:
+        # The warning records of ``data`` (live views: reading one costs a fifth of
+        # indexing ``data.warning`` anew, and the loop reads four every tick).
+        self._warn_data = data
+        self._warn = [(data.warning[k], k, what) for k, what in self._bad.items()]
 
     @property
     def time(self) -> float:
@@ -130,8 +137,9 @@ class Runner:
         t2 = time.perf_counter()
         timers["control"] += t1 - t0
         timers["physics"] += t2 - t1
-        for kind, what in self._bad.items():
-            w = d.warning[kind]
+        if d is not self._warn_data:
+            self._bind_warnings(d)
+        for w, kind, what in self._warn:
             if w.number != self._bad_seen[kind]:
                 self._bad_seen[kind] = int(w.number)
                 self.stopped = True

@@ -23,6 +23,10 @@ if TYPE_CHECKING:
     from worlds.ground import GroundMap
 
 
+#: Up to this many points, :meth:`HeightGrid.height_at` runs on Python floats.
+_FEW = 8
+
+
 @dataclass(frozen=True)
 class HeightGrid:
     """A regular grid of ground heights.
@@ -77,6 +81,47 @@ class HeightGrid:
 
     def height_at(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray | float:
         """Bilinear ground height at world (x, y); points outside are clamped to the edge."""
+        if (type(x) is np.ndarray and type(y) is np.ndarray and x.ndim == 1
+                and x.shape == y.shape and x.size <= _FEW and x.dtype == y.dtype == np.float64):
+            # The legged controllers ask for a handful of points each tick: on floats that
+            # is several times cheaper than a dozen numpy calls (same result, bit for bit).
+            try:
+                return np.array(self._heights_few(x.tolist(), y.tolist()))
+            except (ValueError, IndexError):  # NaN or out of the grid: numpy's answer
+                pass
+        return self.height_at_reference(x, y)
+
+    def _heights_few(self, xs: list[float], ys: list[float]) -> list[float]:
+        """:meth:`height_at_reference` on a few points, every operation on Python floats in
+        its order (``np.clip``: a NaN stays NaN, ``-0.0`` clamps to ``0.0``)."""
+        item = self.heights.item
+        ny, nx = self.heights.shape
+        ox, oy = self.origin
+        res = self.resolution
+        hx, hy = float(nx - 1), float(ny - 1)
+        mx, my = nx - 2, ny - 2
+        out = []
+        for x, y in zip(xs, ys, strict=True):
+            fx = (x - ox) / res
+            fx = fx if fx > 0.0 or fx != fx else 0.0
+            fx = fx if fx < hx or fx != fx else hx
+            fy = (y - oy) / res
+            fy = fy if fy > 0.0 or fy != fy else 0.0
+            fy = fy if fy < hy or fy != fy else hy
+            ix = min(int(fx), mx)
+            iy = min(int(fy), my)
+            tx = fx - ix
+            ty = fy - iy
+            out.append(item(iy, ix) * (1 - tx) * (1 - ty)
+                       + item(iy, ix + 1) * tx * (1 - ty)
+                       + item(iy + 1, ix) * (1 - tx) * ty
+                       + item(iy + 1, ix + 1) * tx * ty)
+        return out
+
+    def height_at_reference(self, x: np.ndarray | float,
+                            y: np.ndarray | float) -> np.ndarray | float:
+        """:meth:`height_at` in numpy (any shapes; the reference its fast path is tested
+        against)."""
         h = self.heights
         ny, nx = h.shape
         fx = np.clip((np.asarray(x, dtype=np.float64) - self.origin[0]) / self.resolution, 0, nx - 1)

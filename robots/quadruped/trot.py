@@ -54,7 +54,6 @@ _PAIR_B = 0b0110
 _ALL = 0b1111
 _MASK = [np.array([(m >> i) & 1 == 1 for i in range(4)]) for m in range(16)]
 _MASKF = [mk.astype(np.float64) for mk in _MASK]
-_BITS = np.array([1, 2, 4, 8])
 _NPOP = [bin(m).count("1") for m in range(16)]
 _TWO_PI = 2.0 * math.pi
 EARTH_G = 9.81
@@ -578,10 +577,19 @@ class TrotController:
             oy[i] *= f
             ax.append(rx[i] + px)
             ay.append(ry[i] + py)
-        lxy = np.array((ax, ay))
-        lxy += (ox, oy)
-        lzs = self._landing_height(lxy, plane, np.array((ax, ay))).tolist()
-        lxs, lys = lxy.tolist()
+        lxs = [a + o for a, o in zip(ax, ox, strict=True)]
+        lys = [a + o for a, o in zip(ay, oy, strict=True)]
+        if self.height_fn is not None and not self._landing_moved(lxs, lys):
+            # _landing_height's cache hit (most ticks), without its numpy calls.
+            lzs = self._land_cache_z.tolist()
+            if self._field is not None:
+                sx, sy = self._land_shift.tolist()
+                lxs = [a + s for a, s in zip(lxs, sx, strict=True)]
+                lys = [a + s for a, s in zip(lys, sy, strict=True)]
+        else:
+            lxy = np.array((lxs, lys))
+            lzs = self._landing_height(lxy, plane, np.array((ax, ay))).tolist()
+            lxs, lys = lxy.tolist()
         lifts = (self._lift if caution is None else self._lift + caution.lift()).tolist()
         stx, sty, stz = self._swing_start.tolist()
         tx, ty, tz = self._foothold.tolist()
@@ -603,6 +611,16 @@ class TrotController:
             ty[i] = sty[i] + (lys[i] - sty[i]) * b
             tz[i] = stz[i] + ((lzs[i] - depth) - stz[i]) * bv + lifts[i] * sin(math.pi * sv)
         return np.array((tx, ty, tz))
+
+    def _landing_moved(self, lxs: list[float], lys: list[float]) -> bool:
+        """:meth:`_landing_height`'s ``np.abs(lxy - cache).max() > tolerance`` on floats
+        (a NaN makes numpy's max NaN, and the test False)."""
+        cx, cy = self._land_cache_xy.tolist()
+        d = [abs(a - c) for a, c in zip(lxs, cx, strict=True)]
+        d += [abs(a - c) for a, c in zip(lys, cy, strict=True)]
+        if any(v != v for v in d):
+            return False
+        return max(d) > self.params.height_query_tolerance
 
     def _landing_height(self, lxy: np.ndarray, plane: tuple[float, ...],
                         anchor: np.ndarray) -> np.ndarray:
@@ -700,7 +718,9 @@ class TrotController:
         wz_w = r20 * wx + r21 * wy + r22 * wzl
         feet = self._site_xpos[self._sites].T  # (3, 4) world, from this step's kinematics
         touch = self._touch_view if self._touch_view is not None else data.sensordata[self._touch]
-        touch_bits = int((touch > p.touch_threshold) @ _BITS)
+        th = p.touch_threshold
+        c0, c1, c2, c3 = touch.tolist()
+        touch_bits = (c0 > th) | (c1 > th) << 1 | (c2 > th) << 2 | (c3 > th) << 3
 
         # --- velocity goal, rate-limited (docs/design.md §4.3: ~1 m/s²)
         vc = self._vcmd
@@ -939,7 +959,9 @@ class TrotController:
         fz = _MASKF[stance] * (self._mass * self._g / max(_NPOP[stance], 1))
         if p.weight_by_position and _NPOP[stance] >= 2:
             fz = self._weight_shares(stance, fh, px, py)
-        qdes, tau = leg_ik_torque(self.geo, rel, (fz * r20, fz * r21, fz * r22), self._q)
+        fzl = fz.tolist()  # the IK runs on floats (force components as lists)
+        qdes, tau = leg_ik_torque(self.geo, rel, ([f * r20 for f in fzl], [f * r21 for f in fzl],
+                                                  [f * r22 for f in fzl]), self._q)
         if p.stance_stiffness != 1.0 and stance:
             # A softer stance spring: the target moved toward the measured angles.
             qm = self._qm_view if self._qm_view is not None else self._data.qpos[self._jq]
