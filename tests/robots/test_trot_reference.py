@@ -10,6 +10,8 @@ simulation, and ESRIC's decisions with it.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -46,15 +48,34 @@ def test_leg_ik_torque_matches_reference(dims) -> None:
         assert leg_ik_torque(geo, p, None)[0].tobytes() == q_ref.tobytes()
 
 
-def _rollout(robot: str, fast: bool, monkeypatch: pytest.MonkeyPatch) -> tuple[np.ndarray, ...]:
-    """qpos and ctrl after every control tick of ``robot`` on the rock field."""
+# (robot, world, gravity, variant): the ESRIC pair on the rock field (FootholdField
+# footholds), Spot with the cautious slowdown walking blind on bumps (footholds from the
+# plane through the feet), ANYmal at lunar gravity (softer stance, longer duty).
+CASES = {
+    "spot-rocks": ("spot", "rocks", 9.81, None),
+    "anymal-rocks": ("anymal", "rocks", 9.81, None),
+    "spot-blind-caution": ("spot", "bumps_10cm", 9.81, "blind-caution"),
+    "anymal-moon": ("anymal", "rocks", 1.62, None),
+}
+
+
+def _rollout(case: str, fast: bool, monkeypatch: pytest.MonkeyPatch) -> tuple[np.ndarray, ...]:
+    """qpos and ctrl after every control tick of a robot on a world, walking SCHEDULE."""
+    robot, world_name, gravity, variant = CASES[case]
     with monkeypatch.context() as mp:
         if not fast:
             mp.setattr(TrotController, "fast_paths", False)
             mp.setattr(trot, "leg_ik_torque", leg_ik_torque_reference)
-        world = make_world("rocks", 0)
-        scene = build_scene(world, [Placement(robot, robot, 0.0, 0.0, 0.4)])
+        if variant == "blind-caution":
+            import robots.spot as spot
+            from robots.spot.constants import CAUTION, GAIT
+            mp.setattr(spot, "GAIT", replace(GAIT, caution=CAUTION))
+        world = make_world(world_name, 0)
+        scene = build_scene(world, [Placement(robot, robot, 0.0, 0.0, 0.4)], gravity=gravity)
         ctrl = scene.robots[0].controller
+        if variant == "blind-caution":
+            assert ctrl.caution is not None
+            ctrl.height_fn = ctrl._field = None
         runner = Runner(scene)
         runner.every("goal", runner.control_dt,
                      lambda t: ctrl.set_goal(*[getattr(goal_at(SCHEDULE, t), k)
@@ -68,12 +89,12 @@ def _rollout(robot: str, fast: bool, monkeypatch: pytest.MonkeyPatch) -> tuple[n
         return np.array(qpos), np.array(act), np.array([ctrl.falls])
 
 
-@pytest.mark.parametrize("robot", ["spot", "anymal"])
-def test_trot_rollout_matches_reference(robot: str, monkeypatch: pytest.MonkeyPatch) -> None:
-    fast = _rollout(robot, True, monkeypatch)
-    ref = _rollout(robot, False, monkeypatch)
+@pytest.mark.parametrize("case", list(CASES))
+def test_trot_rollout_matches_reference(case: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    fast = _rollout(case, True, monkeypatch)
+    ref = _rollout(case, False, monkeypatch)
     # The robot really walked and turned (a frozen robot would match trivially).
-    assert np.linalg.norm(fast[0][-1, :2] - fast[0][0, :2]) > 1.0
+    assert np.linalg.norm(fast[0][-1, :2] - fast[0][0, :2]) > 0.5
     for name, a, b in zip(("qpos", "ctrl", "falls"), fast, ref, strict=True):
         assert a.shape == b.shape
         bad = np.flatnonzero((a != b).any(axis=tuple(range(1, a.ndim))))
