@@ -223,17 +223,32 @@ def bench_sim(
     bare = mujoco.MjData(m)
     stack_blocks: list[float] = []
     pure_blocks: list[float] = []
+    # The same blocks in this thread's CPU time: time the machine gave to other processes
+    # does not count there. Under heavy load the wall-clock medians are biased against
+    # the longer (stack) blocks, which are interrupted more often.
+    stack_cpu: list[float] = []
+    pure_cpu: list[float] = []
+    cpu = time.thread_time
+    # The controls the stack wrote, tick by tick: the bare block replays them, so it steps
+    # the very same trajectory (bit for bit) and only the controllers' cost differs.
+    ctrls = np.empty((block_ticks, m.nu))
     block_s = block_ticks * runner.control_dt
     while len(stack_blocks) * block_s < seconds - 1e-9:
         mujoco.mj_copyData(bare, m, d)
-        t0 = time.perf_counter()
-        for _ in range(block_ticks):
+        c0, t0 = cpu(), time.perf_counter()
+        for k in range(block_ticks):
             runner.tick()
+            ctrls[k] = d.ctrl
         stack_blocks.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        for _ in range(block_ticks):
+        stack_cpu.append(cpu() - c0)
+        c0, t0 = cpu(), time.perf_counter()
+        for k in range(block_ticks):
+            bare.ctrl[:] = ctrls[k]
             mujoco.mj_step(m, bare, runner.substeps)
         pure_blocks.append(time.perf_counter() - t0)
+        pure_cpu.append(cpu() - c0)
+    if not np.array_equal(bare.qpos, d.qpos):
+        raise RuntimeError("bench sim: the bare replay left the stack's trajectory")
     sim_s = len(stack_blocks) * block_s
     stack_med = float(np.median(stack_blocks))
     pure_med = float(np.median(pure_blocks))
@@ -257,5 +272,8 @@ def bench_sim(
         "stack_rtf_total": round(sim_s / sum(stack_blocks), 2),
         "physics_us_per_step": round(pure_med / (ticks * runner.substeps) * 1e6, 1),
         "controller_us_per_tick": round((stack_med - pure_med) / ticks * 1e6, 1),
+        "overhead_ratio_cpu": round(float(np.median(pure_cpu)) / float(np.median(stack_cpu)), 3),
+        "controller_cpu_us_per_tick": round(
+            (float(np.median(stack_cpu)) - float(np.median(pure_cpu))) / ticks * 1e6, 1),
         "fallen": fallen,
     }
