@@ -197,11 +197,13 @@ def bench_sim(
 
     The team first walks for 2 s so contacts are realistic. Then blocks of
     ``block_ticks`` control periods alternate: the full stack, then bare ``mj_step`` on a
-    copy of the data as it was at the stack block's start (the controls frozen there).
-    Alternating blocks puts both measurements under the same machine load. The factors
-    come from the median block (this machine is shared: a block that another process
-    interrupted is an outlier, and a median ignores it where a total would not); the
-    totals are reported beside them.
+    copy of the data as it was at the stack block's start, replaying the controls the
+    stack wrote (so both blocks step the same trajectory; frozen controls let the robots
+    sag into a different, cheaper contact state). Alternating blocks puts both
+    measurements under the same machine load. The factors come from the median block
+    (this machine is shared: a block that another process interrupted is an outlier, and
+    a median ignores it where a total would not); the totals are reported beside them,
+    and the same medians in CPU time (``*_cpu``: time given to other processes left out).
 
     Args:
         seconds: Sim seconds measured (after the 2 s warm-up).
