@@ -23,6 +23,7 @@ parameter arrays of shape ``(4,)``, so one call serves the four legs without Pyt
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -147,6 +148,24 @@ def leg_ik_torque(
     Returns:
         ``(q, tau)``: (3, 4) joint angles and (3, 4) torques (None without ``force``).
     """
+    q_rows, tau_rows = leg_ik_torque_rows(geo, p, force)
+    if out is None:
+        q = np.array(q_rows)
+    else:
+        q = out
+        q[:] = q_rows
+    if force is None:
+        return q, None
+    return q, np.array(tau_rows)
+
+
+def leg_ik_torque_rows(
+    geo: LegGeometry,
+    p: np.ndarray,
+    force: tuple[Sequence[float], Sequence[float], Sequence[float]] | None,
+) -> tuple[list[list[float]], list[list[float]] | None]:
+    """:func:`leg_ik_torque` as Python lists: ``(q, tau)`` rows [joint][leg] (``tau``
+    None without ``force``), for callers that go on in floats."""
     px, py, pz = p.tolist()
     if force is not None:
         fxs, fys, fzs = (f.tolist() if isinstance(f, np.ndarray) else f for f in force)
@@ -183,14 +202,9 @@ def leg_ik_torque(
             ta.append(y * fz - z * fy)
             tb.append(-(x * f_perp + ll * fx))
             tc.append(l2 * (sin(t2) * f_perp - cos(t2) * fx))
-    if out is None:
-        q = np.array((qa, qb, qc))
-    else:
-        q = out
-        q[:] = (qa, qb, qc)
     if force is None:
-        return q, None
-    return q, np.array((ta, tb, tc))
+        return [qa, qb, qc], None
+    return [qa, qb, qc], [ta, tb, tc]
 
 
 def leg_ik_torque_reference(

@@ -41,7 +41,7 @@ import numpy as np
 from robots.quadruped.builder import JOINTS, LEGS, QuadrupedDims
 from robots.quadruped.caution import Caution, CautionParams
 from robots.quadruped.footholds import FootholdField
-from robots.quadruped.ik import leg_ik_torque
+from robots.quadruped.ik import leg_ik_torque, leg_ik_torque_rows
 from robots.quadruped.recovery import RecoveryParams, SelfRighting
 
 HeightFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
@@ -275,6 +275,8 @@ class TrotController:
         kv = -model.actuator_biasprm[acts, 2]
         self._inv_kp = (1.0 / kp).reshape(4, 3).T.copy()
         self._kv_over_kp = (kv / kp).reshape(4, 3).T.copy()
+        self._inv_kp_rows = self._inv_kp.tolist()
+        self._kv_over_kp_rows = self._kv_over_kp.tolist()
         nominal = dims.stand_feet()  # (3, 4) base frame
         self._nominal_xy = nominal[:2].copy()
         self._r = dims.foot_radius
@@ -611,6 +613,34 @@ class TrotController:
             ty[i] = sty[i] + (lys[i] - sty[i]) * b
             tz[i] = stz[i] + ((lzs[i] - depth) - stz[i]) * bv + lifts[i] * sin(math.pi * sv)
         return np.array((tx, ty, tz))
+
+    def _write_ctrl(self, rel: np.ndarray, force: tuple[list[float], ...], dt: float,
+                    switched: int) -> None:
+        """The end of :meth:`step` (IK, servo set points, write) on Python floats, for the
+        usual case (a previous target, full stance stiffness): the reference's numpy on
+        (3, 4) arrays element by element, in its order, so bit-identical."""
+        q_rows, tau_rows = leg_ik_torque_rows(self.geo, rel, force)
+        prev = self._qdes_prev
+        inv_dt = 1.0 / dt
+        out = []
+        for qj, tj, pj, ikp, kvkp in zip(q_rows, tau_rows, prev.tolist(), self._inv_kp_rows,
+                                         self._kv_over_kp_rows, strict=True):
+            row = []
+            for i in range(4):
+                # Rate of the targets, clamped (np.maximum/np.minimum keep a NaN), zero
+                # where a leg just switched between swing and stance (see step).
+                v = (qj[i] - pj[i]) * inv_dt
+                v = v if not v < -10.0 else -10.0
+                v = v if not v > 10.0 else 10.0
+                if switched >> i & 1:
+                    v = 0.0
+                row.append((qj[i] - tj[i] * ikp[i]) + v * kvkp[i])
+            out.append(row)
+        prev[:] = q_rows
+        if self._ctrl_view is not None:
+            self._ctrl_view[:] = out
+        else:
+            self._ctrl[self._act] = np.array(out).T.ravel()
 
     def _landing_moved(self, lxs: list[float], lys: list[float]) -> bool:
         """:meth:`_landing_height`'s ``np.abs(lxy - cache).max() > tolerance`` on floats
@@ -960,8 +990,11 @@ class TrotController:
         if p.weight_by_position and _NPOP[stance] >= 2:
             fz = self._weight_shares(stance, fh, px, py)
         fzl = fz.tolist()  # the IK runs on floats (force components as lists)
-        qdes, tau = leg_ik_torque(self.geo, rel, ([f * r20 for f in fzl], [f * r21 for f in fzl],
-                                                  [f * r22 for f in fzl]), self._q)
+        force = ([f * r20 for f in fzl], [f * r21 for f in fzl], [f * r22 for f in fzl])
+        if self.fast_paths and p.stance_stiffness == 1.0 and self._qdes_prev is not None:
+            self._write_ctrl(rel, force, dt, switched)
+            return
+        qdes, tau = leg_ik_torque(self.geo, rel, force, self._q)
         if p.stance_stiffness != 1.0 and stance:
             # A softer stance spring: the target moved toward the measured angles.
             qm = self._qm_view if self._qm_view is not None else self._data.qpos[self._jq]
