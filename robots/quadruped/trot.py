@@ -26,7 +26,11 @@ Speed (the controller runs at 100 Hz for every robot): the geometry is numpy on 
 arrays (rows x/y/z or HAA/HFE/KFE, columns LF, RF, LH, RH), scalars of the base pose are
 Python floats, the per-leg state machine runs on 4-bit masks (``_MASK``), state is read
 through views cached at ``reset``, the footholds' plane is refitted only when a foothold
-moves and terrain heights are queried only when a landing point moved.
+moves and terrain heights are queried only when a landing point moved. The hottest
+per-leg code (swing targets, leg IK, servo set points) runs leg by leg on Python floats,
+where a numpy call costs more than the arithmetic on four numbers; it does the numpy
+reference's operations in its order, so the result is bit-identical (``fast_paths``
+False runs the reference; tests/robots/test_trot_reference.py compares the two).
 """
 
 from __future__ import annotations
