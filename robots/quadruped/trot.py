@@ -547,8 +547,9 @@ class TrotController:
         """(3, 4) world foot targets: swing feet on their paths, stance feet at their
         footholds. The reference's numpy on (2, 4) arrays, leg by leg on Python floats
         (a numpy call on four numbers costs more than its arithmetic): the same operations
-        in the same order, so bit-identical; the matrix products and ``hypot`` stay numpy
-        calls (BLAS fuses multiply-adds; libm's hypot is not ``math.hypot``).
+        in the same order, so bit-identical; the matrix product stays a numpy call (BLAS
+        fuses multiply-adds), and ``np.hypot`` becomes ``abs(complex(x, y))`` (both the C
+        library's hypot; ``math.hypot`` is not).
         """
         p = self.params
         # Nominal foot (under the hip) in world for the actual heading, and the hip
@@ -570,13 +571,14 @@ class TrotController:
             kt = (1.0 - s[i]) * t_swing - k
             ox.append((perp_x * cwz + cvx_w) * kt + (perp_x * wz_w + vx_w) * kv)
             oy.append((perp_y * cwz + cvy_w) * kt + (perp_y * wz_w + vy_w) * kv)
-        on = np.hypot(ox, oy).tolist()
         cap = p.step_cap
         ax: list[float] = []
         ay: list[float] = []
         for i in range(4):
-            # np.minimum(1.0, cap / np.maximum(on, 1e-9)), NaN kept as numpy keeps it.
-            n = on[i] if not on[i] < 1e-9 else 1e-9
+            # np.minimum(1.0, cap / np.maximum(np.hypot(...), 1e-9)), NaN kept as numpy
+            # keeps it; abs(complex) is the C library's hypot, as np.hypot is.
+            n = abs(complex(ox[i], oy[i]))
+            n = n if not n < 1e-9 else 1e-9
             f = cap / n
             f = 1.0 if f >= 1.0 else f
             ox[i] *= f

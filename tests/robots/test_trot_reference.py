@@ -10,6 +10,7 @@ simulation, and ESRIC's decisions with it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -30,6 +31,24 @@ from worlds.generators import make_world
 SCHEDULE = [Segment(0.0, 0.8, 0.0, 0.5), Segment(1.5, 1.0, 0.1, -0.6),
             Segment(3.0, 0.0, 0.0, 1.0), Segment(4.0, 0.5, -0.2, 0.0), Segment(4.8, 0.0)]
 SECONDS = 5.5
+
+
+def test_the_float_functions_are_numpys() -> None:
+    """What the fast paths rest on: ``math``'s sin/cos/atan2/sqrt and ``abs(complex)``
+    give numpy's float64 results (all the C library's here). A platform where numpy
+    uses its own vector loops fails here first, not only in a rollout."""
+    rng = np.random.default_rng(5)
+    x = rng.normal(scale=rng.uniform(0.0, 4.0, 20000))
+    y = rng.normal(scale=rng.uniform(0.0, 4.0, 20000))
+    xs, ys = x.tolist(), y.tolist()
+    for name, fast, ref in [
+        ("sin", [math.sin(a) for a in xs], np.sin(x)),
+        ("cos", [math.cos(a) for a in xs], np.cos(x)),
+        ("atan2", [math.atan2(a, b) for a, b in zip(xs, ys, strict=True)], np.arctan2(x, y)),
+        ("sqrt", [math.sqrt(abs(a)) for a in xs], np.sqrt(np.abs(x))),
+        ("hypot", [abs(complex(a, b)) for a, b in zip(xs, ys, strict=True)], np.hypot(x, y)),
+    ]:
+        assert np.array(fast).tobytes() == ref.tobytes(), name
 
 
 @pytest.mark.parametrize("dims", [SPOT_DIMS, ANYMAL_DIMS], ids=["spot", "anymal"])
