@@ -196,11 +196,14 @@ def bench_sim(
     """Real-time factors of bare physics and of physics + controllers, measured interleaved.
 
     The team first walks for 2 s so contacts are realistic. Then blocks of
-    ``block_ticks`` control periods alternate: the full stack from a saved state, then bare
-    ``mj_step`` from the same state with the controls frozen. Alternating blocks puts both
+    ``block_ticks`` control periods alternate: the full stack, then bare ``mj_step`` on a
+    copy of the data as it was at the stack block's start, replaying the controls the
+    stack wrote (so both blocks step the same trajectory; frozen controls let the robots
+    sag into a different, cheaper contact state). Alternating blocks puts both
     measurements under the same machine load. The factors come from the median block
     (this machine is shared: a block that another process interrupted is an outlier, and
-    a median ignores it where a total would not); the totals are reported beside them.
+    a median ignores it where a total would not); the totals are reported beside them,
+    and the same medians in CPU time (``*_cpu``: time given to other processes left out).
 
     Args:
         seconds: Sim seconds measured (after the 2 s warm-up).
@@ -214,26 +217,40 @@ def bench_sim(
     runner = Runner(scene)
     runner.run(2.0)
     m, d = scene.model, scene.data
-    kind = mujoco.mjtState.mjSTATE_INTEGRATION
-    size = mujoco.mj_stateSize(m, kind)
-    state = np.empty(size)
-    after = np.empty(size)
+    # The bare-physics blocks run on a copy of the data: restoring the stack's own data
+    # from a saved state left its kinematics and sensors (derived, not state) at the bare
+    # block's end, and the controllers' first tick read those — ANYmal fell at 3.7 s of
+    # every run, so the stack measured a fallen robot. On a copy the stack runs on as in
+    # a real run, and each bare block still starts from the stack block's start state.
+    bare = mujoco.MjData(m)
     stack_blocks: list[float] = []
     pure_blocks: list[float] = []
+    # The same blocks in this thread's CPU time: time the machine gave to other processes
+    # does not count there. Under heavy load the wall-clock medians are biased against
+    # the longer (stack) blocks, which are interrupted more often.
+    stack_cpu: list[float] = []
+    pure_cpu: list[float] = []
+    cpu = time.thread_time
+    # The controls the stack wrote, tick by tick: the bare block replays them, so it steps
+    # the very same trajectory (bit for bit) and only the controllers' cost differs.
+    ctrls = np.empty((block_ticks, m.nu))
     block_s = block_ticks * runner.control_dt
     while len(stack_blocks) * block_s < seconds - 1e-9:
-        mujoco.mj_getState(m, d, state, kind)
-        t0 = time.perf_counter()
-        for _ in range(block_ticks):
+        mujoco.mj_copyData(bare, m, d)
+        c0, t0 = cpu(), time.perf_counter()
+        for k in range(block_ticks):
             runner.tick()
+            ctrls[k] = d.ctrl
         stack_blocks.append(time.perf_counter() - t0)
-        mujoco.mj_getState(m, d, after, kind)
-        mujoco.mj_setState(m, d, state, kind)
-        t0 = time.perf_counter()
-        for _ in range(block_ticks):
-            mujoco.mj_step(m, d, runner.substeps)
+        stack_cpu.append(cpu() - c0)
+        c0, t0 = cpu(), time.perf_counter()
+        for k in range(block_ticks):
+            bare.ctrl[:] = ctrls[k]
+            mujoco.mj_step(m, bare, runner.substeps)
         pure_blocks.append(time.perf_counter() - t0)
-        mujoco.mj_setState(m, d, after, kind)
+        pure_cpu.append(cpu() - c0)
+    if not np.array_equal(bare.qpos, d.qpos):
+        raise RuntimeError("bench sim: the bare replay left the stack's trajectory")
     sim_s = len(stack_blocks) * block_s
     stack_med = float(np.median(stack_blocks))
     pure_med = float(np.median(pure_blocks))
@@ -257,5 +274,8 @@ def bench_sim(
         "stack_rtf_total": round(sim_s / sum(stack_blocks), 2),
         "physics_us_per_step": round(pure_med / (ticks * runner.substeps) * 1e6, 1),
         "controller_us_per_tick": round((stack_med - pure_med) / ticks * 1e6, 1),
+        "overhead_ratio_cpu": round(float(np.median(pure_cpu)) / float(np.median(stack_cpu)), 3),
+        "controller_cpu_us_per_tick": round(
+            (float(np.median(stack_cpu)) - float(np.median(pure_cpu))) / ticks * 1e6, 1),
         "fallen": fallen,
     }

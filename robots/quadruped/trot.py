@@ -26,7 +26,11 @@ Speed (the controller runs at 100 Hz for every robot): the geometry is numpy on 
 arrays (rows x/y/z or HAA/HFE/KFE, columns LF, RF, LH, RH), scalars of the base pose are
 Python floats, the per-leg state machine runs on 4-bit masks (``_MASK``), state is read
 through views cached at ``reset``, the footholds' plane is refitted only when a foothold
-moves and terrain heights are queried only when a landing point moved.
+moves and terrain heights are queried only when a landing point moved. The hottest
+per-leg code (swing targets, leg IK, servo set points) runs leg by leg on Python floats,
+where a numpy call costs more than the arithmetic on four numbers; it does the numpy
+reference's operations in its order, so the result is bit-identical (``fast_paths``
+False runs the reference; tests/robots/test_trot_reference.py compares the two).
 """
 
 from __future__ import annotations
@@ -41,7 +45,7 @@ import numpy as np
 from robots.quadruped.builder import JOINTS, LEGS, QuadrupedDims
 from robots.quadruped.caution import Caution, CautionParams
 from robots.quadruped.footholds import FootholdField
-from robots.quadruped.ik import leg_ik_torque
+from robots.quadruped.ik import leg_ik_torque, leg_ik_torque_rows
 from robots.quadruped.recovery import RecoveryParams, SelfRighting
 
 HeightFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
@@ -54,7 +58,6 @@ _PAIR_B = 0b0110
 _ALL = 0b1111
 _MASK = [np.array([(m >> i) & 1 == 1 for i in range(4)]) for m in range(16)]
 _MASKF = [mk.astype(np.float64) for mk in _MASK]
-_BITS = np.array([1, 2, 4, 8])
 _NPOP = [bin(m).count("1") for m in range(16)]
 _TWO_PI = 2.0 * math.pi
 EARTH_G = 9.81
@@ -222,6 +225,11 @@ class TrotController:
             blind (footholds from the plane through the current feet).
     """
 
+    #: Run the per-leg Python-float versions of the hot numpy code (bit-identical to it:
+    #: tests/robots/test_trot_reference.py runs both and compares every qpos and ctrl).
+    #: False runs the numpy reference, kept in :meth:`step` and beside it.
+    fast_paths: bool = True
+
     def __init__(
         self,
         model: mujoco.MjModel,
@@ -271,6 +279,8 @@ class TrotController:
         kv = -model.actuator_biasprm[acts, 2]
         self._inv_kp = (1.0 / kp).reshape(4, 3).T.copy()
         self._kv_over_kp = (kv / kp).reshape(4, 3).T.copy()
+        self._inv_kp_rows = self._inv_kp.tolist()
+        self._kv_over_kp_rows = self._kv_over_kp.tolist()
         nominal = dims.stand_feet()  # (3, 4) base frame
         self._nominal_xy = nominal[:2].copy()
         self._r = dims.foot_radius
@@ -529,6 +539,125 @@ class TrotController:
         out[mk] = f
         return out
 
+    def _swing_targets(self, swing: int, r00: float, r10: float, u: float, s_a: float,
+                       s_b: float, t_swing: float, t_stance: float, cvx_w: float,
+                       cvy_w: float, cwz: float, vx_w: float, vy_w: float, wz_w: float,
+                       px: float, py: float, plane: tuple[float, ...],
+                       caution: Caution | None) -> np.ndarray:
+        """(3, 4) world foot targets: swing feet on their paths, stance feet at their
+        footholds. The reference's numpy on (2, 4) arrays, leg by leg on Python floats
+        (a numpy call on four numbers costs more than its arithmetic): the same operations
+        in the same order, so bit-identical; the matrix product stays a numpy call (BLAS
+        fuses multiply-adds), and ``np.hypot`` becomes ``abs(complex(x, y))`` (both the C
+        library's hypot; ``math.hypot`` is not).
+        """
+        p = self.params
+        # Nominal foot (under the hip) in world for the actual heading, and the hip
+        # velocities (actual and commanded): v + w × r.
+        h = math.hypot(r00, r10)
+        cyw, syw = r00 / h, r10 / h
+        nom = self._nominal_xy
+        if p.steep_widen and u > 0.0:
+            nom = nom + (u * p.steep_widen) * self._widen_dir
+        rx, ry = (np.array([[cyw, -syw], [syw, cyw]]) @ nom).tolist()
+        s = (s_a, s_b, s_b, s_a)
+        k = p.k_raibert
+        kv = 0.5 * t_stance + k
+        # Raibert: land at hip(touchdown) + v_hip T_st / 2 + k (v_hip - v_hip,cmd).
+        ox: list[float] = []
+        oy: list[float] = []
+        for i in range(4):
+            perp_x, perp_y = -ry[i], rx[i]  # z × r
+            kt = (1.0 - s[i]) * t_swing - k
+            ox.append((perp_x * cwz + cvx_w) * kt + (perp_x * wz_w + vx_w) * kv)
+            oy.append((perp_y * cwz + cvy_w) * kt + (perp_y * wz_w + vy_w) * kv)
+        cap = p.step_cap
+        ax: list[float] = []
+        ay: list[float] = []
+        for i in range(4):
+            # np.minimum(1.0, cap / np.maximum(np.hypot(...), 1e-9)), NaN kept as numpy
+            # keeps it; abs(complex) is the C library's hypot, as np.hypot is.
+            n = abs(complex(ox[i], oy[i]))
+            n = n if not n < 1e-9 else 1e-9
+            f = cap / n
+            f = 1.0 if f >= 1.0 else f
+            ox[i] *= f
+            oy[i] *= f
+            ax.append(rx[i] + px)
+            ay.append(ry[i] + py)
+        lxs = [a + o for a, o in zip(ax, ox, strict=True)]
+        lys = [a + o for a, o in zip(ay, oy, strict=True)]
+        if self.height_fn is not None and not self._landing_moved(lxs, lys):
+            # _landing_height's cache hit (most ticks), without its numpy calls.
+            lzs = self._land_cache_z.tolist()
+            if self._field is not None:
+                sx, sy = self._land_shift.tolist()
+                lxs = [a + s for a, s in zip(lxs, sx, strict=True)]
+                lys = [a + s for a, s in zip(lys, sy, strict=True)]
+        else:
+            lxy = np.array((lxs, lys))
+            lzs = self._landing_height(lxy, plane, np.array((ax, ay))).tolist()
+            lxs, lys = lxy.tolist()
+        lifts = (self._lift if caution is None else self._lift + caution.lift()).tolist()
+        stx, sty, stz = self._swing_start.tolist()
+        tx, ty, tz = self._foothold.tolist()
+        depth = p.land_depth
+        inv_d = 1.0 / p.descend_at
+        inv_2pi = 1.0 / _TWO_PI
+        sin = math.sin
+        for i in range(4):
+            if not swing >> i & 1:
+                continue
+            si = s[i]
+            # Cycloid horizontally (zero speed at both ends), lift on top of the blend;
+            # the vertical profile runs ahead of the horizontal one (``descend_at``).
+            sv = si * inv_d
+            sv = sv if not sv > 1.0 else 1.0
+            b = si - sin(_TWO_PI * si) * inv_2pi
+            bv = sv - sin(_TWO_PI * sv) * inv_2pi
+            tx[i] = stx[i] + (lxs[i] - stx[i]) * b
+            ty[i] = sty[i] + (lys[i] - sty[i]) * b
+            tz[i] = stz[i] + ((lzs[i] - depth) - stz[i]) * bv + lifts[i] * sin(math.pi * sv)
+        return np.array((tx, ty, tz))
+
+    def _write_ctrl(self, rel: np.ndarray, force: tuple[list[float], ...], dt: float,
+                    switched: int) -> None:
+        """The end of :meth:`step` (IK, servo set points, write) on Python floats, for the
+        usual case (a previous target, full stance stiffness): the reference's numpy on
+        (3, 4) arrays element by element, in its order, so bit-identical."""
+        q_rows, tau_rows = leg_ik_torque_rows(self.geo, rel, force)
+        prev = self._qdes_prev
+        inv_dt = 1.0 / dt
+        out = []
+        for qj, tj, pj, ikp, kvkp in zip(q_rows, tau_rows, prev.tolist(), self._inv_kp_rows,
+                                         self._kv_over_kp_rows, strict=True):
+            row = []
+            for i in range(4):
+                # Rate of the targets, clamped (np.maximum/np.minimum keep a NaN), zero
+                # where a leg just switched between swing and stance (see step).
+                v = (qj[i] - pj[i]) * inv_dt
+                v = v if not v < -10.0 else -10.0
+                v = v if not v > 10.0 else 10.0
+                if switched >> i & 1:
+                    v = 0.0
+                row.append((qj[i] - tj[i] * ikp[i]) + v * kvkp[i])
+            out.append(row)
+        prev[:] = q_rows
+        if self._ctrl_view is not None:
+            self._ctrl_view[:] = out
+        else:
+            self._ctrl[self._act] = np.array(out).T.ravel()
+
+    def _landing_moved(self, lxs: list[float], lys: list[float]) -> bool:
+        """:meth:`_landing_height`'s ``np.abs(lxy - cache).max() > tolerance`` on floats
+        (a NaN makes numpy's max NaN, and the test False)."""
+        cx, cy = self._land_cache_xy.tolist()
+        d = [abs(a - c) for a, c in zip(lxs, cx, strict=True)]
+        d += [abs(a - c) for a, c in zip(lys, cy, strict=True)]
+        if any(v != v for v in d):
+            return False
+        return max(d) > self.params.height_query_tolerance
+
     def _landing_height(self, lxy: np.ndarray, plane: tuple[float, ...],
                         anchor: np.ndarray) -> np.ndarray:
         """Ground height (+ foot radius) under the landing points; cached per leg, since a
@@ -625,7 +754,9 @@ class TrotController:
         wz_w = r20 * wx + r21 * wy + r22 * wzl
         feet = self._site_xpos[self._sites].T  # (3, 4) world, from this step's kinematics
         touch = self._touch_view if self._touch_view is not None else data.sensordata[self._touch]
-        touch_bits = int((touch > p.touch_threshold) @ _BITS)
+        th = p.touch_threshold
+        c0, c1, c2, c3 = touch.tolist()
+        touch_bits = (c0 > th) | (c1 > th) << 1 | (c2 > th) << 2 | (c3 > th) << 3
 
         # --- velocity goal, rate-limited (docs/design.md §4.3: ~1 m/s²)
         vc = self._vcmd
@@ -807,7 +938,12 @@ class TrotController:
 
         # --- targets in the world: stance feet where they landed, swing feet on their path
         fh = self._foothold
-        if swing:
+        if swing and self.fast_paths:
+            target = self._swing_targets(swing, r00, r10, u, s_a, s_b, t_swing, t_stance,
+                                         cvx_w, cvy_w, cwz, vx_w, vy_w, wz_w, px, py, plane,
+                                         caution)
+        elif swing:
+            # The numpy reference of _swing_targets (``fast_paths`` off; tested bit for bit).
             # Nominal foot (under the hip) in world for the actual heading, and the hip
             # velocities (actual and commanded): v + w × r.
             cyw, syw = r00 / math.hypot(r00, r10), r10 / math.hypot(r00, r10)
@@ -859,7 +995,12 @@ class TrotController:
         fz = _MASKF[stance] * (self._mass * self._g / max(_NPOP[stance], 1))
         if p.weight_by_position and _NPOP[stance] >= 2:
             fz = self._weight_shares(stance, fh, px, py)
-        qdes, tau = leg_ik_torque(self.geo, rel, (fz * r20, fz * r21, fz * r22), self._q)
+        fzl = fz.tolist()  # the IK runs on floats (force components as lists)
+        force = ([f * r20 for f in fzl], [f * r21 for f in fzl], [f * r22 for f in fzl])
+        if self.fast_paths and p.stance_stiffness == 1.0 and self._qdes_prev is not None:
+            self._write_ctrl(rel, force, dt, switched)
+            return
+        qdes, tau = leg_ik_torque(self.geo, rel, force, self._q)
         if p.stance_stiffness != 1.0 and stance:
             # A softer stance spring: the target moved toward the measured angles.
             qm = self._qm_view if self._qm_view is not None else self._data.qpos[self._jq]
