@@ -2,7 +2,9 @@
 
 Rendering needs an OpenGL backend. Headless machines have EGL (Debian libegl1,
 libegl-mesa0) or OSMesa (libosmesa6); ``MUJOCO_GL`` must name one before mujoco is first
-imported, which :func:`configure_gl` does. Where neither works the camera says so plainly
+imported, which importing any fieldsim package does where there is no display (a script that
+imports mujoco first must set it itself: with GLFW and no display the first renderer fails
+and a second one in the same process aborts Python). Where neither works the camera says so plainly
 (``available`` is False, ``reason`` tells why) and the mission goes on without pictures:
 operators then decide from the candidate's size alone.
 """
@@ -13,11 +15,6 @@ import os
 import zlib
 
 import numpy as np
-
-
-def configure_gl() -> None:
-    """Pick a headless GL backend unless the user chose one (call before importing mujoco)."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 class ContextCamera:
