@@ -152,14 +152,17 @@ GAIT = TrotParams(
     yaw_damping=0.03,  # [EST] tuned
     # Steep ground (docs/design.md §4.3) [EST] tuned on the 20° and 25° bench slopes: from
     # 10° of ground inclination (±0.5 m around the base) to 22° the speed and yaw-rate
-    # goals fall to a fifth and the duty rises to 0.55 (four feet down for a tenth of
-    # each cycle); at Spot's half speed ANYmal's heavier, stiffer trot slid downhill. The
-    # first step waits until the feet are loaded.
+    # goals fall to a fifth and the duty rises to 0.7 (four feet down for 40 % of each
+    # cycle); at Spot's half speed ANYmal's heavier, stiffer trot slid downhill. At duty
+    # 0.55 (a tenth of the cycle on four feet) it fell on the 25° slope in 7 of 8 start
+    # headings (the bench's at 17.4 s: the body rolled to the downhill side while two
+    # feet carried it), at 0.6 in 2 of 8, at 0.7 in 1 of 8 (at its start drop). The first
+    # step waits until the feet are loaded.
     steep_from_deg=10.0,
     steep_full_deg=22.0,
     steep_speed=0.2,
     steep_yaw=0.2,
-    steep_duty=0.55,
+    steep_duty=0.7,
     settle_start=True,
     # Lunar gravity [EST] tuned (bench: 0.6 m/s + 0.5 rad/s, 0.5 m/s straight at 1.62 m/s²):
     # stance stiffness × (g / 9.81)^0.75 (0.26 on the Moon); at full stiffness the
@@ -168,6 +171,12 @@ GAIT = TrotParams(
     # and duty 0.6 there [EST] tuned: at 0.5 ANYmal still fell on longer runs (0.5 m/s
     # straight for 30 s at 15.4 s; 0.6 m/s + 0.5 rad/s from yaw 1.0 at 12.8 s).
     low_gravity_duty=0.6,
+    # A foot whose swing ended in the air is placed in the actual body frame until it is
+    # loaded [EST] traced: about the desired pose its target jumped up to ~20 cm at the
+    # switch and the servos flung it sideways at ~5 m/s, into a 10 cm step's face, where
+    # the heightfield's prisms trapped it 8-10 cm deep (steps_10cm: the fall at 88.3 s,
+    # and at 69 s from the opposite heading).
+    probe_in_actual_frame=True,
 )
 
 # Cautious slowdown (robots/quadruped/caution.py, issue 13 item 6), off in GAIT (ESRIC keeps

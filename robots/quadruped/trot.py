@@ -134,6 +134,11 @@ class TrotParams:
             under weaker gravity (0: unchanged).
         low_gravity_duty: Duty under weaker gravity (None: ``duty``): longer stances keep
             more feet on a ground the body barely presses on.
+        probe_in_actual_frame: A stance foot that is not loaded yet (its swing ended in
+            the air) is placed in the actual body frame, as a swing foot is, not about the
+            desired pose: that pose may lie 8 cm and 0.2 rad off the actual one, and the
+            target's jump at the switch flung an unloaded foot 20 cm sideways at 5 m/s
+            (ANYmal, 10 cm steps: into a step face, where the heightfield trapped it).
     """
 
     period_slow: float = 0.5
@@ -179,6 +184,7 @@ class TrotParams:
     stance_stiffness: float = 1.0
     low_gravity_stiffness: float = 0.0
     low_gravity_duty: float | None = None
+    probe_in_actual_frame: bool = False
 
 
 def adapt_to_gravity(params: TrotParams, g: float) -> TrotParams:
@@ -849,10 +855,12 @@ class TrotController:
         # world whatever the body does (the joints realise the targets on the actual body).
         col[0, 0], col[1, 0], col[2, 0] = ik_x, ik_y, ik_z
         rel = rot_dt @ (target - col)
-        if swing and p.swing_in_actual_frame:
+        # Feet that carry no load yet (landed in the air, reaching down): like swing feet.
+        free = swing | (stance & ~self._loaded) if p.probe_in_actual_frame else swing
+        if free and p.swing_in_actual_frame:
             rot_t = np.array([[r00, r10, r20], [r01, r11, r21], [r02, r12, r22]])
             col[0, 0], col[1, 0], col[2, 0] = px, py, pz
-            rel = np.where(_MASK[swing], rot_t @ (target - col), rel)
+            rel = np.where(_MASK[free], rot_t @ (target - col), rel)
 
         # Weight shared over the stance feet, as the ground's push on each foot (world z),
         # in the base frame: the third row of the base rotation. Actuators add -J^T f.
