@@ -177,6 +177,11 @@ GAIT = TrotParams(
     # the heightfield's prisms trapped it 8-10 cm deep (steps_10cm: the fall at 88.3 s,
     # and at 69 s from the opposite heading).
     probe_in_actual_frame=True,
+    # Rock clearance lifts at most 0.2 m [EST] from the IK: with the feet drawn in
+    # (STAND_FOOT) a foot lifted 0.25 m needs HAA 0.43 of its 0.49 rad range, 0.3 m needs
+    # 0.68; a 0.28 m lift over a rock (rocks, 101.7 s) drove the leg over the top, its
+    # foot ended the swing 0.68 m up and the footholds' plane read that as a fall.
+    max_swing_lift=0.2,
 )
 
 # Cautious slowdown (robots/quadruped/caution.py, issue 13 item 6), off in GAIT (ESRIC keeps

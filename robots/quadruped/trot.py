@@ -139,6 +139,9 @@ class TrotParams:
             desired pose: that pose may lie 8 cm and 0.2 rad off the actual one, and the
             target's jump at the switch flung an unloaded foot 20 cm sideways at 5 m/s
             (ANYmal, 10 cm steps: into a step face, where the heightfield trapped it).
+        max_swing_lift: A swing over a rock that would need more lift than this keeps the
+            normal step height, m (the legs' reach: a foot lifted higher comes so near the
+            hip that the IK leaves the HAA range).
     """
 
     period_slow: float = 0.5
@@ -185,6 +188,7 @@ class TrotParams:
     low_gravity_stiffness: float = 0.0
     low_gravity_duty: float | None = None
     probe_in_actual_frame: bool = False
+    max_swing_lift: float = MAX_SWING_LIFT
 
 
 def adapt_to_gravity(params: TrotParams, g: float) -> TrotParams:
@@ -566,7 +570,7 @@ class TrotController:
                 need = top + SWING_CLEARANCE - base
                 # A rock too tall to step over is not lifted over: a high, fast swing
                 # throws the body about (seed 1: Spot flipped beside a 0.37 m rock).
-                need = np.where(need <= MAX_SWING_LIFT, need, 0.0)
+                need = np.where(need <= self.params.max_swing_lift, need, 0.0)
                 self._lift = np.maximum(need, self.params.step_height)
         if field is not None:
             lxy += self._land_shift
