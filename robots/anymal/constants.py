@@ -178,9 +178,10 @@ GAIT = TrotParams(
     # and at 69 s from the opposite heading).
     probe_in_actual_frame=True,
     # Rock clearance lifts at most 0.2 m [EST] from the IK: with the feet drawn in
-    # (STAND_FOOT) a foot lifted 0.25 m needs HAA 0.43 of its 0.49 rad range, 0.3 m needs
-    # 0.68; a 0.28 m lift over a rock (rocks, 101.7 s) drove the leg over the top, its
-    # foot ended the swing 0.68 m up and the footholds' plane read that as a fall.
+    # (STAND_FOOT) a foot lifted 0.2 m needs 0.33 rad of HAA adduction, 0.3 m needs 0.68 of
+    # the 0.72 rad range; a 0.28 m lift over a rock (rocks, 101.7 s) with the body rolled
+    # drove the leg over the top (HFE target 3.5 rad), the foot ended its swing 0.68 m up
+    # and the footholds' plane read that as a fall (the body stood upright 0.5 m up).
     max_swing_lift=0.2,
 )
 

@@ -156,3 +156,23 @@ def test_robots_collide_with_each_other_but_not_themselves() -> None:
     assert sorted(colliding) == sorted(
         [f"{p}{leg}_foot" for p in ("a/", "b/") for leg in LEGS] + ["a/body", "b/body", ""]
     )
+
+
+@pytest.mark.parametrize("kind", list(CASES))
+def test_a_foot_lifted_over_a_rock_stays_within_the_hip_range(kind: str) -> None:
+    """The highest rock-clearance swing (``max_swing_lift``) keeps the HAA inside its range
+    with margin, from the foot under the hip and a stride either way (an unreachable lift
+    drove ANYmal's leg over the top on the rock field)."""
+    from robots.quadruped.ik import leg_ik
+
+    _, consts = CASES[kind]
+    dims, lift = consts.DIMS, consts.GAIT.max_swing_lift
+    lo, hi = dims.joint_ranges()[0, :, 0], dims.joint_ranges()[0, :, 1]
+    for dx in (-0.15, 0.0, 0.15):
+        feet = dims.stand_feet()
+        feet[0] += dx
+        feet[2] += lift
+        q = leg_ik(dims.geometry(), feet)
+        assert np.all(np.isfinite(q))
+        # 0.1 rad of margin for the body's own roll while the foot is up.
+        assert np.all(q[0] > lo + 0.1) and np.all(q[0] < hi - 0.1), (kind, dx, q[0])
