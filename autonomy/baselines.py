@@ -281,3 +281,8 @@ def make_planner(name: str, **kwargs: Any) -> Planner:
             centralized planner without ``coordinator``.
     """
     return planner_info(name).factory(**kwargs)
+
+# The ``paper+sweep`` planner (autonomy/sweep.py), an extension beside the shipped ones.
+from autonomy import sweep as _sweep  # noqa: E402
+
+_sweep.register()

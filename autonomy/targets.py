@@ -87,3 +87,8 @@ register_target_generator("novelty", NoveltyTargets, builtin=True)
 
 #: The default (ESRIC's, and every scenario's that names none).
 DEFAULT_TARGETS = "frontier"
+
+# The ``sweep`` generator (and the ``paper+sweep`` planner) of autonomy/sweep.py.
+from autonomy import sweep as _sweep  # noqa: E402
+
+_sweep.register()
