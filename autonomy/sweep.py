@@ -63,6 +63,13 @@ TEAM_DISCOUNT = 0.8
 #: source's turn cost): about what Spot walks in the second a 60° turn and its lateral-
 #: acceleration cap cost.
 TURN_M_PER_RAD = 1.0
+#: The walk valued goes on past an exploration target this many mapping ranges, straight
+#: on: a robot walking into the unknown maps 2·range per metre, one walking along the
+#: frontier's edge half that, and only the walk beyond the viewpoint tells them apart.
+THROUGH_RANGES = 1.0
+#: Metres of path one m² of unknown is worth, times the mapping range: 1 / range pays a
+#: metre of detour for what a metre of walk along the frontier's edge maps (range m²).
+GAIN_RANGE_M = 1.0
 #: A chunk of frontier is at most this many mapping ranges long for the ``sweep`` generator.
 SWEEP_EXTENT_RANGES = 1.0
 
@@ -128,7 +135,7 @@ def segment_distances(points: np.ndarray, start: np.ndarray, ends: np.ndarray) -
 
 def swept_gain(centres: np.ndarray, area: np.ndarray, start: np.ndarray, goals: np.ndarray,
                radius: float, teammates: np.ndarray | None = None,
-               team_discount: float = TEAM_DISCOUNT) -> np.ndarray:
+               team_discount: float = TEAM_DISCOUNT, through: float = 0.0) -> np.ndarray:
     """Unknown area (m²) within ``radius`` of the walk from ``start`` to each goal.
 
     Args:
@@ -139,6 +146,8 @@ def swept_gain(centres: np.ndarray, area: np.ndarray, start: np.ndarray, goals: 
         teammates: (T, 2) targets of the teammates' plans; blocks within ``radius`` of one
             count ``1 − team_discount`` of their area.
         team_discount: See above.
+        through: The walk goes on this far past the goal, straight on (metres): an
+            exploration viewpoint is a waypoint, and the frontier recedes ahead of it.
 
     Returns:
         (N,) area each walk would reveal.
@@ -153,7 +162,12 @@ def swept_gain(centres: np.ndarray, area: np.ndarray, start: np.ndarray, goals: 
         for p in tm:  # a handful of tasks: a loop keeps memory at K
             near |= np.hypot(centres[:, 0] - p[0], centres[:, 1] - p[1]) <= radius
         w = np.where(near, area * (1.0 - team_discount), area)
-    d = segment_distances(centres, np.asarray(start, dtype=np.float64).reshape(2), goals)
+    start = np.asarray(start, dtype=np.float64).reshape(2)
+    if through > 0:
+        v = goals - start
+        n = np.maximum(np.hypot(v[:, 0], v[:, 1]), 1e-9)
+        goals = goals + through * v / n[:, None]
+    d = segment_distances(centres, start, goals)
     return (d <= radius).astype(np.float64) @ w
 
 
@@ -168,9 +182,11 @@ class SweepPlanner(PaperPlanner):
         path: Path source; a ``PlannerPathCost`` also gives the map (``.grid.gmap``) and
             the pose (``.pose``).
         gmap: The merged map, when ``path`` does not carry it (tests, benches).
-        gain_per_m2: Metres of path one m² of unknown is worth (None: 1 / (2·range)).
+        gain_per_m2: Metres of path one m² of unknown is worth (None: ``GAIN_RANGE_M`` /
+            range).
         team_discount: Share of a block the teammates' planned targets take away.
         turn_m_per_rad: Extra metres per radian of turn away from the heading.
+        through: How far the valued walk goes on past the target, in mapping ranges.
         **kw: The paper planner's options (floor, hysteresis, contest_margin, ...).
     """
 
@@ -179,12 +195,13 @@ class SweepPlanner(PaperPlanner):
     def __init__(self, depth: int = 3, path: PathCostProvider | None = None,
                  gmap: GridMap | None = None, gain_per_m2: float | None = None,
                  team_discount: float = TEAM_DISCOUNT, turn_m_per_rad: float = TURN_M_PER_RAD,
-                 **kw: Any) -> None:
+                 through: float = THROUGH_RANGES, **kw: Any) -> None:
         super().__init__(depth=depth, path=path, **kw)
         self.gmap = gmap
         self.gain_per_m2 = gain_per_m2
         self.team_discount = team_discount
         self.turn_m_per_rad = turn_m_per_rad
+        self.through = through
         #: The last cycle's sweep values (task id → metres of utility), for logs and tests.
         self.last_values: dict[str, float] = {}
 
@@ -208,8 +225,8 @@ class SweepPlanner(PaperPlanner):
         theirs |= db.other_until[:n] > ctx.now
         theirs &= ~db.mine[:n]
         gain = swept_gain(centres, area, np.array([ctx.state.x, ctx.state.y]), pos, radius,
-                          db.pos[:n][theirs], self.team_discount)
-        per_m2 = self.gain_per_m2 if self.gain_per_m2 is not None else 1.0 / (2.0 * radius)
+                          db.pos[:n][theirs], self.team_discount, self.through * radius)
+        per_m2 = self.gain_per_m2 if self.gain_per_m2 is not None else GAIN_RANGE_M / radius
         value = per_m2 * gain
         pose = getattr(self.path, "pose", None)
         if pose is not None and math.hypot(pose[0] - ctx.state.x, pose[1] - ctx.state.y) < 0.05:
