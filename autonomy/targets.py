@@ -8,7 +8,10 @@ best first): ``generator(gmap, arena, frontier_config) -> list[FrontierTarget]``
 * ``frontier`` — :func:`autonomy.frontiers.find_targets` (docs/design.md §5.5): the default,
   bit-identical to before;
 * ``novelty`` — :class:`autonomy.novelty.NoveltyTargets`: the frontier targets whose
-  surroundings look least like what was seen so far.
+  surroundings look least like what was seen so far;
+* ``sweep`` — :class:`autonomy.sweep.SweepTargets`: frontier chunks one mapping range long,
+  gain counted over the whole mapping range (for the ``paper+sweep`` planner; registered
+  at the end of this module).
 
 Contract (``missions/tools/conformance.py``): every target a known, traversable cell
 inside the arena with unknown ground round it; the same map gives the same targets.
