@@ -42,6 +42,7 @@ from dataclasses import replace
 from typing import Any
 
 import numpy as np
+from scipy import ndimage
 
 from autonomy.follower import wrap_angle
 from autonomy.frontiers import FrontierConfig, FrontierTarget, find_targets
@@ -70,6 +71,11 @@ THROUGH_RANGES = 1.0
 #: Metres of path one m² of unknown is worth, times the mapping range: 1 / range pays a
 #: metre of detour for what a metre of walk along the frontier's edge maps (range m²).
 GAIN_RANGE_M = 1.0
+#: Unknown pockets no larger than this (m²) with no known traversable cell round them are
+#: out of sight for good (the habitat's roof and the lander's top, boxes the lidar sees only
+#: the walls of): they count as no one's gain. A crater floor or a field beyond a rim is
+#: far larger, or touches ground a robot can stand on.
+SEALED_MAX_M2 = 20.0
 #: A chunk of frontier is at most this many mapping ranges long for the ``sweep`` generator.
 SWEEP_EXTENT_RANGES = 1.0
 
@@ -255,13 +261,31 @@ def _sweep_planner(*, path: PathCostProvider | None = None, depth: int = 3,
 # ------------------------------------------------------------------------ the targets
 
 
+def sealed_pockets(gmap: GridMap, arena: np.ndarray, max_m2: float = SEALED_MAX_M2) -> np.ndarray:
+    """(ny, nx) bool: unknown arena pockets of at most ``max_m2`` with no known traversable
+    8-neighbour — ringed by obstacle cells, so no viewpoint on the ground shows them."""
+    unknown = (gmap.count == 0) & arena
+    lab, n = ndimage.label(unknown, structure=np.ones((3, 3), dtype=bool))
+    if n == 0:
+        return np.zeros_like(unknown)
+    ground = ndimage.binary_dilation(gmap.traversable, structure=np.ones((3, 3), dtype=bool))
+    touches = np.zeros(n + 1, dtype=bool)
+    touches[np.unique(lab[ground & unknown])] = True
+    size = np.bincount(lab.ravel(), minlength=n + 1) * gmap.spec.resolution**2
+    sealed = ~touches & (size <= max_m2)
+    sealed[0] = False
+    return sealed[lab]
+
+
 class SweepTargets:
     """The ``sweep`` generator: frontier targets measured over the whole mapping range.
 
     The frontiers of :func:`~autonomy.frontiers.find_targets` with each chunk up to one
     mapping range long and its gain counted within the mapping range (the paper's: 4 m
     chunks, range − 1.5 m), so there are fewer, farther-apart stops, each worth a full
-    lidar disc; it also notes the mission area for the ``paper+sweep`` planner.
+    lidar disc. Sealed pockets (:func:`sealed_pockets`) are left out of the mission area
+    it searches and notes for the ``paper+sweep`` planner: a viewpoint next to the habitat
+    counted its roof as gain, and the robots came back to it.
     """
 
     def __init__(self, ctx: Any = None) -> None:
@@ -269,6 +293,7 @@ class SweepTargets:
 
     def __call__(self, gmap: GridMap, arena: np.ndarray,
                  config: FrontierConfig | None = None) -> list[FrontierTarget]:
+        arena = arena & ~sealed_pockets(gmap, arena)
         note_arena(gmap, arena)
         cfg = config or FrontierConfig()
         r = float(gmap.config.mapping_range)

@@ -132,8 +132,27 @@ def test_sweep_targets_use_the_full_range_and_note_the_arena() -> None:
     arena = g.spec.polygon_mask(np.array([[0, 0], [30, 0], [30, 29], [0, 29]], float))
     paper = find_targets(g, arena, None)
     sweep = make_target_generator("sweep")(g, arena, None)
-    assert arena_of(g) is arena
+    assert np.array_equal(arena_of(g), arena)  # nothing sealed on this map
     assert 0 < len(sweep) < len(paper)  # longer chunks: fewer stops along the same frontier
     assert max(t.gain for t in sweep) > max(t.gain for t in paper)  # a whole lidar disc
     note_arena(g, arena)  # idempotent
-    assert arena_of(g) is arena
+    assert np.array_equal(arena_of(g), arena)  # nothing sealed on this map
+
+
+def test_sealed_pockets_are_no_gain() -> None:
+    from autonomy.sweep import arena_of, sealed_pockets
+
+    # Mapped flat ground with an unknown half (x > 20) and a 3 x 2 m box whose walls were
+    # seen (obstacle cells) but not its top: the box's inside is sealed, the half is not.
+    g = _map((20.0, 0.0, 30.0, 30.0), (10.0, 10.0, 13.0, 12.0))
+    r = g.spec.resolution
+    ring = np.zeros(g.count.shape, bool)
+    ring[round(9.8 / r):round(12.2 / r), round(9.8 / r):round(13.2 / r)] = True
+    ring[round(10 / r):round(12 / r), round(10 / r):round(13 / r)] = False
+    g.cost[ring] = np.inf
+    arena = np.ones(g.count.shape, bool)
+    sealed = sealed_pockets(g, arena)
+    assert np.isclose(sealed.sum() * r * r, 6.0)
+    assert not sealed[:, round(21 / r):].any()
+    make_target_generator("sweep")(g, arena, None)
+    assert not (arena_of(g) & sealed).any() and arena_of(g)[:, round(21 / r):].all()
