@@ -71,11 +71,11 @@ THROUGH_RANGES = 1.0
 #: Metres of path one m² of unknown is worth, times the mapping range: 1 / range pays a
 #: metre of detour for what a metre of walk along the frontier's edge maps (range m²).
 GAIN_RANGE_M = 1.0
-#: Unknown pockets no larger than this (m²) with no known traversable cell round them are
-#: out of sight for good (the habitat's roof and the lander's top, boxes the lidar sees only
-#: the walls of): they count as no one's gain. A crater floor or a field beyond a rim is
-#: far larger, or touches ground a robot can stand on.
+#: Unknown pockets no larger than this (m²) ringed mostly by obstacle cells are out of
+#: sight for good (the habitat's roof: its rim was 78 % wall on ESRIC seed 1; rock shadows
+#: and the open pockets left at 300-420 s had 0-33 %): they count as no one's gain.
 SEALED_MAX_M2 = 20.0
+SEALED_WALL_SHARE = 0.7
 #: A chunk of frontier is at most this many mapping ranges long for the ``sweep`` generator.
 SWEEP_EXTENT_RANGES = 1.0
 
@@ -261,18 +261,23 @@ def _sweep_planner(*, path: PathCostProvider | None = None, depth: int = 3,
 # ------------------------------------------------------------------------ the targets
 
 
-def sealed_pockets(gmap: GridMap, arena: np.ndarray, max_m2: float = SEALED_MAX_M2) -> np.ndarray:
-    """(ny, nx) bool: unknown arena pockets of at most ``max_m2`` with no known traversable
-    8-neighbour — ringed by obstacle cells, so no viewpoint on the ground shows them."""
+def sealed_pockets(gmap: GridMap, arena: np.ndarray, max_m2: float = SEALED_MAX_M2,
+                   wall_share: float = SEALED_WALL_SHARE) -> np.ndarray:
+    """(ny, nx) bool: unknown arena pockets of at most ``max_m2`` whose rim (the known
+    cells round them) is at least ``wall_share`` obstacle — walls the lidar saw, with a
+    top it cannot (a few stray roof hits look like ground, so the rim is a share, not all)."""
     unknown = (gmap.count == 0) & arena
-    lab, n = ndimage.label(unknown, structure=np.ones((3, 3), dtype=bool))
+    eight = np.ones((3, 3), dtype=bool)
+    lab, n = ndimage.label(unknown, structure=eight)
     if n == 0:
         return np.zeros_like(unknown)
-    ground = ndimage.binary_dilation(gmap.traversable, structure=np.ones((3, 3), dtype=bool))
-    touches = np.zeros(n + 1, dtype=bool)
-    touches[np.unique(lab[ground & unknown])] = True
+    rim = ndimage.binary_dilation(unknown, structure=eight) & ~unknown & arena
+    owner = ndimage.maximum_filter(lab, size=3)[rim]  # the pocket each rim cell borders
+    wall = (gmap.count > 0) & ~gmap.traversable
+    total = np.bincount(owner, minlength=n + 1)
+    walls = np.bincount(owner, weights=wall[rim], minlength=n + 1)
     size = np.bincount(lab.ravel(), minlength=n + 1) * gmap.spec.resolution**2
-    sealed = ~touches & (size <= max_m2)
+    sealed = (walls >= wall_share * np.maximum(total, 1)) & (total > 0) & (size <= max_m2)
     sealed[0] = False
     return sealed[lab]
 

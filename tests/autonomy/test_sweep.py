@@ -143,16 +143,18 @@ def test_sealed_pockets_are_no_gain() -> None:
     from autonomy.sweep import arena_of, sealed_pockets
 
     # Mapped flat ground with an unknown half (x > 20) and a 3 x 2 m box whose walls were
-    # seen (obstacle cells) but not its top: the box's inside is sealed, the half is not.
+    # seen (obstacle cells) but not its top: the box's inside is sealed, the half is not;
+    # one stray roof hit that looks like ground does not unseal it.
     g = _map((20.0, 0.0, 30.0, 30.0), (10.0, 10.0, 13.0, 12.0))
     r = g.spec.resolution
     ring = np.zeros(g.count.shape, bool)
     ring[round(9.8 / r):round(12.2 / r), round(9.8 / r):round(13.2 / r)] = True
     ring[round(10 / r):round(12 / r), round(10 / r):round(13 / r)] = False
     g.cost[ring] = np.inf
+    g.count[round(11 / r), round(11 / r)], g.cost[round(11 / r), round(11 / r)] = 1, 1.0
     arena = np.ones(g.count.shape, bool)
     sealed = sealed_pockets(g, arena)
-    assert np.isclose(sealed.sum() * r * r, 6.0)
+    assert np.isclose(sealed.sum() * r * r, 6.0 - r * r)
     assert not sealed[:, round(21 / r):].any()
     make_target_generator("sweep")(g, arena, None)
     assert not (arena_of(g) & sealed).any() and arena_of(g)[:, round(21 / r):].all()
