@@ -9,9 +9,11 @@ a sweep earns area, in the manner of Burgard et al.'s coordinated exploration
 unknown area it shows, less the area the teammates' targets will show, against its cost):
 
 * **area along the way** — an exploration task is worth the unknown area within the
-  mapping range of the straight walk from the robot to it (a capsule of radius ``range``
-  round the segment, summed on 1 m blocks of the merged map), not only the disc at its
-  end point: a walk that grazes unknown ground on the way is a sweep;
+  mapping range of the straight walk from the robot to it and on past it for
+  ``THROUGH_RANGES`` mapping ranges (a capsule of radius ``range`` round that segment,
+  summed on 1 m blocks of the merged map), not only the disc at its end point: a walk that
+  grazes unknown ground on the way is a sweep, and one that heads into the unknown (where
+  the frontier recedes ahead of the robot) sweeps twice the width of one along its edge;
 * **the mapping range used fully** — that capsule's radius is the mapping range itself
   (the paper's viewpoint counts a disc of range − 1.5 m), and the ``sweep`` generator
   measures each target's gain the same way;
@@ -23,15 +25,18 @@ unknown area it shows, less the area the teammates' targets will show, against i
   forward instead of turning back for a frontier behind it.
 
 The value enters the paper's utility as a per-task addition to the type constant (area ×
-``gain_per_m2``, in metres of path: at the default ``1 / (2·range)`` a detour of L metres
-pays when it reveals the area the bound's swath would, 2·range·L); everything else is the
+``gain_per_m2``, in metres of path: at the default ``1 / range`` a detour of L metres pays
+when it reveals what L metres along the frontier's edge would, range·L; ``1 / (2·range)``,
+the bound's swath, moved t99 on seed 1 from 765 to 663 s, ``1 / range`` with the walk on
+past the target to 519 s); everything else is the
 paper planner (:class:`~autonomy.planner.PaperPlanner`) unchanged — bids, floor,
 hysteresis, contests, branch-and-bound (the value is a constant per candidate, so the
 straight-line bound stays a bound).
 
 The planner reads the merged map and the robot's pose from its path source
 (``PlannerPathCost``: ``.grid.gmap`` and ``.pose``) or from ``gmap=`` given directly; the
-mission area from the ``sweep`` generator (:func:`note_arena`), else the whole map.
+mission area from the ``sweep`` generator (:func:`note_arena`: the arena less the sealed
+pockets, :func:`sealed_pockets`), else the whole map.
 """
 
 from __future__ import annotations
