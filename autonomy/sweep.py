@@ -35,8 +35,7 @@ straight-line bound stays a bound).
 
 The planner reads the merged map and the robot's pose from its path source
 (``PlannerPathCost``: ``.grid.gmap`` and ``.pose``) or from ``gmap=`` given directly; the
-mission area from the ``sweep`` generator (:func:`note_arena`: the arena less the sealed
-pockets, :func:`sealed_pockets`), else the whole map.
+mission area from the ``sweep`` generator (:func:`note_arena`), else the whole map.
 """
 
 from __future__ import annotations
@@ -81,6 +80,10 @@ GAIN_RANGE_M = 1.0
 #: and the open pockets left at 300-420 s had 0-33 %): they count as no one's gain.
 SEALED_MAX_M2 = 20.0
 SEALED_WALL_SHARE = 0.7
+#: Whether the ``sweep`` generator leaves sealed pockets out. Off: on ESRIC seeds 1-5 it
+#: gave t99 495 / 651 / 564 / 681 / 700 s against 519 / 649 / 629 / 688 / 549 s without
+#: (median 651 vs 629 s; seeds 1, 3, 4 better, 5 worse by 151 s): no gain shown yet.
+SEAL_POCKETS = False
 #: A chunk of frontier is at most this many mapping ranges long for the ``sweep`` generator.
 SWEEP_EXTENT_RANGES = 1.0
 
@@ -293,9 +296,9 @@ class SweepTargets:
     The frontiers of :func:`~autonomy.frontiers.find_targets` with each chunk up to one
     mapping range long and its gain counted within the mapping range (the paper's: 4 m
     chunks, range − 1.5 m), so there are fewer, farther-apart stops, each worth a full
-    lidar disc. Sealed pockets (:func:`sealed_pockets`) are left out of the mission area
-    it searches and notes for the ``paper+sweep`` planner: a viewpoint next to the habitat
-    counted its roof as gain, and the robots came back to it.
+    lidar disc. With ``SEAL_POCKETS`` (off by default), sealed pockets
+    (:func:`sealed_pockets`) are left out of the mission area it searches and notes for
+    the ``paper+sweep`` planner: a viewpoint next to the habitat counted its roof as gain.
     """
 
     def __init__(self, ctx: Any = None) -> None:
@@ -303,7 +306,8 @@ class SweepTargets:
 
     def __call__(self, gmap: GridMap, arena: np.ndarray,
                  config: FrontierConfig | None = None) -> list[FrontierTarget]:
-        arena = arena & ~sealed_pockets(gmap, arena)
+        if SEAL_POCKETS:
+            arena = arena & ~sealed_pockets(gmap, arena)
         note_arena(gmap, arena)
         cfg = config or FrontierConfig()
         r = float(gmap.config.mapping_range)

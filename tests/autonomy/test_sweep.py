@@ -139,7 +139,8 @@ def test_sweep_targets_use_the_full_range_and_note_the_arena() -> None:
     assert np.array_equal(arena_of(g), arena)  # nothing sealed on this map
 
 
-def test_sealed_pockets_are_no_gain() -> None:
+def test_sealed_pockets_are_no_gain(monkeypatch) -> None:
+    from autonomy import sweep
     from autonomy.sweep import arena_of, sealed_pockets
 
     # Mapped flat ground with an unknown half (x > 20) and a 3 x 2 m box whose walls were
@@ -156,5 +157,8 @@ def test_sealed_pockets_are_no_gain() -> None:
     sealed = sealed_pockets(g, arena)
     assert np.isclose(sealed.sum() * r * r, 6.0 - r * r)
     assert not sealed[:, round(21 / r):].any()
+    make_target_generator("sweep")(g, arena, None)
+    assert np.array_equal(arena_of(g), arena)  # off by default
+    monkeypatch.setattr(sweep, "SEAL_POCKETS", True)
     make_target_generator("sweep")(g, arena, None)
     assert not (arena_of(g) & sealed).any() and arena_of(g)[:, round(21 / r):].all()
