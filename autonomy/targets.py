@@ -8,7 +8,10 @@ best first): ``generator(gmap, arena, frontier_config) -> list[FrontierTarget]``
 * ``frontier`` — :func:`autonomy.frontiers.find_targets` (docs/design.md §5.5): the default,
   bit-identical to before;
 * ``novelty`` — :class:`autonomy.novelty.NoveltyTargets`: the frontier targets whose
-  surroundings look least like what was seen so far.
+  surroundings look least like what was seen so far;
+* ``sweep`` — :class:`autonomy.sweep.SweepTargets`: frontier chunks one mapping range long,
+  gain counted over the whole mapping range (for the ``paper+sweep`` planner; registered
+  at the end of this module).
 
 Contract (``missions/tools/conformance.py``): every target a known, traversable cell
 inside the arena with unknown ground round it; the same map gives the same targets.
@@ -87,3 +90,8 @@ register_target_generator("novelty", NoveltyTargets, builtin=True)
 
 #: The default (ESRIC's, and every scenario's that names none).
 DEFAULT_TARGETS = "frontier"
+
+# The ``sweep`` generator (and the ``paper+sweep`` planner) of autonomy/sweep.py.
+from autonomy import sweep as _sweep  # noqa: E402
+
+_sweep.register()
