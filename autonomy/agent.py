@@ -314,9 +314,9 @@ class RobotAgent:
             speed=cfg.top_speed,
             battery_per_m=cfg.battery_per_m,
         )
-        kw: dict = {"path": self.blacklist}
-        if cfg.planner == "paper":
-            kw["depth"] = cfg.depth
+        # Every factory takes the depth (the depth-one baselines ignore it): the paper's
+        # planner and its registered extensions plan as deep as the scenario says.
+        kw: dict = {"path": self.blacklist, "depth": cfg.depth}
         if cfg.planner == "oracle":
             kw = {"coordinator": coordinator}
         planner = make_planner(cfg.planner, **kw)
