@@ -5,6 +5,8 @@
 * ``greedy``: respects the claims in its replica, ignores others' utilities, one task at a
   time (o = u, depth 1).
 * ``nearest``: the closest claimable task it is capable of.
+* ``paper+makespan``: the paper's planner with a makespan-aware allocation (a simulated
+  team schedule by the sufferage rule, :mod:`autonomy.makespan`).
 * ``oracle``: centralized reference: a Hungarian assignment (maximum total utility) over all
   robots and all open tasks every cycle, with perfect instant knowledge of every robot's
   state and of the true task set (:class:`OracleCoordinator`, fed by the harness).
@@ -171,6 +173,13 @@ def _paper(*, path: PathCostProvider | None = None, depth: int = 3,
     return PaperPlanner(depth=depth, path=path, **kw)
 
 
+def _makespan(*, path: PathCostProvider | None = None, depth: int = 3,
+              coordinator: OracleCoordinator | None = None, **kw: Any) -> Planner:
+    from autonomy.makespan import MakespanPlanner
+
+    return MakespanPlanner(depth=depth, path=path, **kw)
+
+
 def _depth_one(cls: type[_DepthOnePlanner]) -> Callable[..., Planner]:
     def factory(*, path: PathCostProvider | None = None, depth: int = 3,
                 coordinator: OracleCoordinator | None = None, **kw: Any) -> Planner:
@@ -245,6 +254,8 @@ register_planner("uncoordinated", _depth_one(UncoordinatedPlanner))
 register_planner("greedy", _depth_one(GreedyPlanner))
 register_planner("nearest", _depth_one(NearestPlanner))
 register_planner("oracle", _oracle, centralized=True)
+# Issue 16: the paper's planner allocating by a simulated team schedule (autonomy/makespan.py).
+register_planner("paper+makespan", _makespan)
 _BUILTIN = frozenset(_REGISTRY)
 
 
