@@ -31,7 +31,10 @@ from autonomy.tasks import kind_names
 from autonomy.utility import RobotProfile, Weights
 from missions.tools.harness import HarnessConfig, RobotSpec, TaskSpec, run
 
-PLANNERS = ("paper", "greedy", "uncoordinated", "nearest", "oracle")
+PLANNERS = ("paper", "greedy", "uncoordinated", "nearest", "oracle", "paper+makespan")
+#: Planners that take the paper planner's ``depth`` and ``floor`` (the paper and its
+#: extensions); the others get no options.
+PAPER_LIKE = ("paper", "paper+makespan")
 
 # ---------------------------------------------------------------------------- planner bench
 
@@ -210,7 +213,7 @@ def bench_allocation(seeds: Iterable[int] = range(1, 21), depth: int = 4, floor:
     jobs = []
     for bo in (False, True):
         for p in planners:
-            kw = {"depth": depth, "floor": floor} if p == "paper" else {}
+            kw = {"depth": depth, "floor": floor} if p in PAPER_LIKE else {}
             jobs += [(s, p, bo, kw) for s in seeds]
     if workers > 1:
         with ProcessPoolExecutor(workers) as ex:
@@ -643,7 +646,11 @@ def bench_coordination(seeds: Iterable[int] = range(1, 21), cases: Sequence[str]
     for bo in (False, True):
         for p in planners:
             for c in cases:
-                kw = {"depth": depth, "floor": floor, **(paper_kwargs or {})} if p == "paper" else {}
+                kw = {}
+                if p == "paper":
+                    kw = {"depth": depth, "floor": floor, **(paper_kwargs or {})}
+                elif p in PAPER_LIKE:
+                    kw = {"depth": depth, "floor": floor}
                 jobs += [(c, s, p, bo, kw) for s in seeds]
     out = _run_jobs(jobs, workers, results_path)
     got: dict[tuple[str, bool, str], dict[int, dict[str, Any]]] = {}

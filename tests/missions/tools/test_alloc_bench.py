@@ -95,7 +95,7 @@ def test_small_case_bounds_are_consistent_and_below_what_planners_reach(seed):
     exact, kind = lower_bound(cfg, "small")
     assert kind == "exact"
     assert lp_bound(cfg) <= exact + 1e-6
-    for planner in ("greedy", "paper"):
+    for planner in ("greedy", "paper", "paper+makespan"):
         assert run(coord_scenario(seed, "small", planner)).makespan_s >= exact
 
 
@@ -111,6 +111,16 @@ def test_coordination_instances_need_coordination():
         assert len({r.start for r in spread.robots}) == len(spread.robots)
     assert {r.robot_id.rstrip("0123456789") for r in coord_scenario(1, "base").robots} <= set(
         COORD_ROLES)
+
+
+def test_the_makespan_extension_beats_greedy_on_the_small_case():
+    # The floor on a handful of seeds: the extension finishes sooner than greedy on
+    # most instances and its median is lower (the full 20-seed figures: NOTES-alloc2.md).
+    seeds = range(1, 9)
+    ext = [run(coord_scenario(s, "small", "paper+makespan")).makespan_s for s in seeds]
+    greedy = [run(coord_scenario(s, "small", "greedy")).makespan_s for s in seeds]
+    assert _sign_test(ext, greedy)["wins"] >= 6
+    assert np.median(ext) <= 0.95 * np.median(greedy)
 
 
 def test_lp_bound_counts_travel_and_capability():
