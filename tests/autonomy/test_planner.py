@@ -189,7 +189,9 @@ def test_nearest_and_registry() -> None:
     assert make_planner("greedy").plan(_ctx(db, prof, EstState(0, 0))).ids == ["mc:1"]
     with pytest.raises(ValueError, match="greedy.*nearest.*oracle.*paper.*uncoordinated"):
         make_planner("bogus")
-    assert planner_names() == ["greedy", "nearest", "oracle", "paper", "uncoordinated"]
+    # The shipped planners (extensions such as paper+makespan register beside them), sorted.
+    assert {"greedy", "nearest", "oracle", "paper", "uncoordinated"} <= set(planner_names())
+    assert planner_names() == sorted(planner_names())
 
 
 def test_oracle_assignment_maximises_total_utility() -> None:
