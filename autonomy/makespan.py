@@ -117,7 +117,8 @@ def team_estimate(ctx: PlanContext, team: Mapping[str, tuple[float, Sequence[str
 def sufferage_schedule(pos: np.ndarray, dur: np.ndarray, capable: np.ndarray,
                        start: np.ndarray, free_s: np.ndarray, speed: np.ndarray,
                        me: int = 0, stop_after: int | None = None,
-                       bias: np.ndarray | None = None) -> list[int]:
+                       bias: np.ndarray | None = None,
+                       value: np.ndarray | None = None) -> list[int]:
     """A team schedule by the sufferage rule; returns robot ``me``'s tasks in order.
 
     Args:
@@ -130,6 +131,9 @@ def sufferage_schedule(pos: np.ndarray, dur: np.ndarray, capable: np.ndarray,
         me: The robot whose tasks are returned.
         stop_after: Stop once ``me`` has this many tasks (None: schedule every task).
         bias: Seconds taken off ``me``'s completion time per task (hysteresis).
+        value: Per task, seconds its type value is worth; among tasks of equal regret
+            (those only one robot can do, above all) the earliest completion less its
+            value goes first, so a robot's exclusive work keeps the mission's priorities.
 
     Returns:
         Indices of the tasks assigned to ``me``, in assignment order.
@@ -161,12 +165,14 @@ def sufferage_schedule(pos: np.ndarray, dur: np.ndarray, capable: np.ndarray,
         if not ok.any():
             break
         # Sufferage: the regret of not giving the task to its best robot; a task only one
-        # robot can do has infinite regret. Ties: the earliest completion, then lowest index.
+        # robot can do has infinite regret. Ties: the earliest completion less the task's
+        # value, then lowest index.
         with np.errstate(invalid="ignore"):
             suff = np.where(ok, np.where(np.isfinite(b2), b2 - b1, INF), -INF)
         top = suff.max()
         cand = np.flatnonzero(suff == top)
-        k = int(cand[np.argmin(b1[cand])])
+        key = b1[cand] if value is None else b1[cand] - value[cols[cand]]
+        k = int(cand[np.argmin(key)])
         i = int(cols[k])
         r = int(np.argmin(cost[:, i]))
         left[i] = False
@@ -258,6 +264,12 @@ class MakespanPlanner:
         start = np.array([[s0.x, s0.y]] + [[m.x, m.y] for m in mates], dtype=float)
         free = np.array([ctx.now] + [max(m.free_s, ctx.now) for m in mates], dtype=float)
         speed = np.array([prof.speed] + [m.speed for m in mates], dtype=float)
+        # The type value c(kind) in seconds at this robot's speed (the paper's utility puts
+        # w_type·c against w_path·metres): it orders work of equal regret, e.g. the Husky's
+        # rock analyses (c 80) before its ground analyses (c 50) in ESRIC.
+        value = np.zeros(len(slots))
+        value[: len(c.slot)] = (prof.weights.type * c.type_u
+                                / max(prof.weights.path * prof.speed, 1e-9))
         bias = np.zeros(len(slots))
         if cur >= 0:
             bias[slots == cur] = self.hysteresis
@@ -268,10 +280,10 @@ class MakespanPlanner:
             start[0] = c.pos[locked_i]
             free[0] = ctx.now + float(c.dur[locked_i])
             mine = first + sufferage_schedule(pos, dur, cap, start, free, speed,
-                                              stop_after=self.depth - 1)
+                                              stop_after=self.depth - 1, value=value)
         else:
             mine = sufferage_schedule(pos, dur, cap, start, free, speed,
-                                      stop_after=self.depth, bias=bias)
+                                      stop_after=self.depth, bias=bias, value=value)
         if not mine:
             return self._fallback(ctx, c)
         plan = self._steps(ctx, c, mine)

@@ -88,3 +88,18 @@ def test_it_keeps_an_executing_task_first():
     ctx.current, ctx.locked = a, True
     ctx.db.claim(a, 8.0, 0.0, 30.0)
     assert MakespanPlanner(depth=2).plan(ctx).first().task_id == a
+
+
+def test_work_only_it_can_do_keeps_the_missions_priorities():
+    # Alone (every task is its alone: equal, infinite regret), a Husky-like robot takes the
+    # rock analysis worth 80 30 m away before the ground analysis worth 50 10 m away, as
+    # the paper's utility (80 − 30 > 50 − 10) does; by time alone it would go to the nearer.
+    mc = TaskDB("mc")
+    g = mc.create_task("ground_analysis", (10.0, 0.0), duration=30.0)
+    r = mc.create_task("rock_analysis", (-30.0, 0.0), duration=30.0)
+    db = TaskDB("r0")
+    db.merge_many(mc.tasks)
+    prof = RobotProfile("r0", {"ground_analysis": 50.0, "rock_analysis": 80.0}, speed=1.0)
+    ctx = PlanContext(db, prof, EstState(0.0, 0.0, 1.0, 1.0, 0.0), 0.0, 0.0)
+    assert MakespanPlanner(depth=2).plan(ctx).ids == [r.id, g.id]
+    assert PaperPlanner(depth=1).plan(ctx).first().task_id == r.id
