@@ -43,7 +43,7 @@ from autonomy.behaviours import (
     make_behaviour,
 )
 from autonomy.codec import Keyring, Priority
-from autonomy.connectivity import ACK_CHANNEL, OUTBOX_CHANNEL, Comms, CommsConfig
+from autonomy.connectivity import ACK_CHANNEL, OUTBOX_CHANNEL, TELEOP_CHANNEL, Comms, CommsConfig
 from autonomy.follower import PathFollower, wrap_angle
 from autonomy.frontiers import FrontierConfig
 from autonomy.ground_classifier import GroundLayer
@@ -85,6 +85,10 @@ MAP_CHANNEL = "map"
 #: Period of the task node's tick (s). Sync and planning need no more than 2 Hz (the
 #: planner itself replans every ``plan_period_s``); path following keeps the caller's rate.
 NODE_TICK_S = 0.5
+#: Assisted teleoperation: the operator's translation is stopped when the robot's own map
+#: has an obstacle this far ahead along it (m from the base; past a Spot's 0.55 m half
+#: length, with room to stop from 1 m/s).
+TELEOP_GUARD_M = (0.6, 0.8, 1.0)
 
 
 @dataclass(frozen=True)
@@ -335,6 +339,12 @@ class RobotAgent:
         self._req = 0
         self._dead = False
         self._next_node_tick = -math.inf
+        #: The operator's latest velocity goal (assisted teleoperation), and the planner
+        #: held while it drives.
+        self._teleop: dict | None = None
+        self._held_planner = None
+        #: The mission's end (:meth:`end_mission`): only the trip to send what waits.
+        self._ending = False
         self._discs: dict[tuple[int, float], np.ndarray] = {}
         self._now = 0.0
         #: How much of each append-only log the reports have handed on already.
@@ -457,6 +467,13 @@ class RobotAgent:
             for src in self.sources:
                 src.on_scan(self._sources_ctx, window, obs.now)
         for src, channel, payload in self.node.app_inbox:
+            if channel == TELEOP_CHANNEL and src == "mc":
+                try:
+                    goal = json.loads(payload)
+                    self._teleop = {k: float(goal[k]) for k in ("vx", "vy", "wz", "until")}
+                except (ValueError, TypeError, KeyError):
+                    self.node.decode_errors["app"] += 1
+                continue
             if channel == ACK_CHANNEL and self.comms is not None and src == "mc":
                 try:
                     self.comms.outbox.ack(list(json.loads(payload)))
@@ -505,6 +522,10 @@ class RobotAgent:
         self._indoor_sensors(obs)
         for src in self.sources:
             src.on_decide(self._sources_ctx, obs.now)
+        if self._teleop is not None:
+            cmd = self._teleoperated(obs)
+            if cmd is not None:
+                return cmd
         task = self.node.current_task()
         # The task node (sync, conflicts, the planner) runs at NODE_TICK_S; the behaviour
         # below at the caller's rate. An idle robot, or one whose task just ended, asks the
@@ -532,10 +553,50 @@ class RobotAgent:
                               if isinstance(r, ImageResult) and r.data]
         return self._exec.step(obs)
 
+    def _teleoperated(self, obs: Observation) -> Command | None:
+        """The operator drives (levels of autonomy): the robot's task is released and its
+        planner paused (the node keeps syncing) until the goal's end time, when the planner
+        takes the robot back. None once released."""
+        tp, now = self._teleop, obs.now
+        if now >= tp["until"]:
+            self._teleop = None
+            if self._held_planner is not None:
+                self.node.planner, self._held_planner = self._held_planner, None
+                self._next_node_tick = -math.inf
+                self._event(now, "operator", f"{self.id} released by the operator: its planner "
+                            "takes it back")
+            return None
+        if self._held_planner is None and self.node.planner is not None:
+            cur = self.node.current_task()
+            self._abort(now, "the operator drives")
+            if cur is not None and cur.stage == Stage.LIVE and cur.owner == self.id:
+                self.node.give_up(cur.id)
+            self._held_planner, self.node.planner = self.node.planner, None
+            self._event(now, "operator", f"{self.id} driven by the operator: task released, "
+                        "planner paused")
+        if now >= self._next_node_tick:
+            self._next_node_tick = now + NODE_TICK_S
+            self.node.tick(now, RobotState(obs.x, obs.y, obs.yaw, obs.battery, obs.health,
+                                           self.config.top_speed))
+        vx, vy = tp["vx"], tp["vy"]
+        speed = math.hypot(vx, vy)
+        if speed > self.config.top_speed:
+            vx, vy = vx * self.config.top_speed / speed, vy * self.config.top_speed / speed
+        if speed > 1e-6:
+            heading = obs.yaw + math.atan2(vy, vx)
+            d = np.array(TELEOP_GUARD_M)
+            pts = np.column_stack([obs.x + d * math.cos(heading), obs.y + d * math.sin(heading)])
+            iy, ix = self.own.spec.cell_of(pts)
+            ok = self.own.spec.contains_cell(iy, ix)
+            if not ok.all() or self.own.obstacle[iy[ok], ix[ok]].any():
+                vx = vy = 0.0  # assisted: it will not drive the robot into what it sees
+        return Command(vx, vy, max(-self.config.top_yaw_rate, min(self.config.top_yaw_rate,
+                                                                   tp["wz"])))
+
     def _indoor_sensors(self, obs: Observation) -> None:
         """The radio's link reading into the connectivity map and the outbox out while the
         link is up; the dosimeter's counts into the dose track and, when due, its batch."""
-        if self.dose_track is not None and obs.dose is not None:
+        if self.dose_track is not None and obs.dose is not None and not self._ending:
             self.dose_track.add(obs.x, obs.y, int(obs.dose[0]), float(obs.dose[1]))
             batch = self.dose_track.batch(obs.now, self.id)
             if batch is not None:
@@ -552,6 +613,37 @@ class RobotAgent:
         m = self.comms.put(channel, payload, now, urgent)
         where = "in a dead zone" if m.dead else "with a link"
         self._event(now, "outbox", f"{self.id} queued message {m.seq} on {channel} {where}")
+
+    def end_mission(self, now: float) -> int:
+        """The mission's end (indoor missions): no new work; the dose track's last readings
+        go out as one more batch, and every message still in the outbox becomes urgent, so
+        a robot cut off from mission control goes back to good coverage for it
+        (``return_to_comm``, the one kind it still plans). Returns how many messages wait.
+        """
+        if self.comms is None or self._dead:
+            return 0
+        if self.dose_track is not None:
+            self.dose_track.next_batch = -math.inf
+            batch = self.dose_track.batch(now, self.id)
+            if batch is not None:
+                self.send_to_mc(RESULT_CHANNEL, batch, now)
+        self._ending = True
+        for m in self.comms.outbox.msgs.values():
+            m.urgent = True
+        keep = {k: v for k, v in self.node.profile.type_utility.items() if k == "return_to_comm"}
+        self.node.profile.type_utility = keep
+        ex = self._exec
+        if ex is not None and ex.task.kind not in keep:
+            tid = ex.task.id
+            self._abort(now, "the mission ends")
+            self.node.give_up(tid)
+        self._next_node_tick = -math.inf
+        return len(self.comms.outbox.msgs)
+
+    @property
+    def outbox_waiting(self) -> int:
+        """Messages in the outbox not yet acknowledged (0 outside indoor missions)."""
+        return len(self.comms.outbox.msgs) if self.comms is not None else 0
 
     @property
     def executing_task_id(self) -> str | None:

@@ -29,6 +29,9 @@ from scipy import ndimage
 
 OUTBOX_CHANNEL = "outbox"
 ACK_CHANNEL = "ack"
+#: Mission control → a robot: an operator's velocity goal (assisted teleoperation), JSON
+#: ``{vx, vy, wz, until}`` in the robot's body frame, held until ``until`` (mission time).
+TELEOP_CHANNEL = "teleop"
 
 
 @dataclass(frozen=True)

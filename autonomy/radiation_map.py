@@ -187,12 +187,14 @@ def locate_sources(dmap: DoseMap, sensitivity: float, *, hot_factor: float = 10.
         def resid(th, x_=x_, y_=y_, c_=c_, s_=s_):
             sx, sy, log_s, log_b = th
             r2 = np.maximum((x_ - sx) ** 2 + (y_ - sy) ** 2 + z_rel**2, 0.09)
-            mu = sensitivity * s_ * (math.exp(log_b) + math.exp(log_s) / r2)
+            # Clipped: a wild step of the solver must not overflow the exponentials.
+            mu = sensitivity * s_ * (np.exp(np.clip(log_b, -30.0, 30.0))
+                                     + np.exp(np.clip(log_s, -30.0, 30.0)) / r2)
             return (c_ - mu) / np.sqrt(mu + 1.0)
 
         fit = least_squares(resid, [p[0], p[1], math.log(max(r0, 1e-3)), math.log(max(med, 1e-3))],
                             method="lm", max_nfev=400)
         sx, sy, log_s, log_b = fit.x
-        out.append(LocatedSource(float(sx), float(sy), float(math.exp(log_s)),
-                                 float(math.exp(log_b)), int(near.sum())))
+        out.append(LocatedSource(float(sx), float(sy), float(np.exp(np.clip(log_s, -30, 30))),
+                                 float(np.exp(np.clip(log_b, -30, 30))), int(near.sum())))
     return out

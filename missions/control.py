@@ -29,7 +29,7 @@ from autonomy.network import MC, Transport
 from autonomy.registry import Registry
 from autonomy.utility import RobotProfile
 from missions.metrics import points_in_polygon
-from missions.operators import Candidate, OperatorDesk, ground_grid
+from missions.operators import Candidate, OperatorActions, OperatorDesk, ground_grid
 
 #: Mission control's link is narrow and delayed: it digests each robot no more often.
 MC_SYNC_PERIOD_S = 15.0
@@ -95,13 +95,19 @@ class MissionControl:
         sources: Task sources, in order.
         ground_grid_wanted: Whether some robot values ground analysis.
         log: ``log(t, kind, text)`` for the mission log.
+        world: The world (sources that read the plant's drawings: its panels' fixtures).
+        actions: Scheduled operator actions (:class:`~missions.operators.OperatorActions`);
+            None: none (ESRIC).
+        team_kinds: Robot name → robot kind (sources that size work to the team's arms).
     """
 
     def __init__(self, transport: Transport, base: tuple[float, float], team: list[str],
                  keyring: Keyring | None, authorized: set[str], desk: OperatorDesk,
                  arena: np.ndarray, grid_spacing: float, ground_duration_s: float,
                  analysis_duration_s: float, sources: list[MissionControlSource],
-                 ground_grid_wanted: bool, log: Callable[[float, str, str], None]) -> None:
+                 ground_grid_wanted: bool, log: Callable[[float, str, str], None],
+                 world: object | None = None, team_kinds: dict[str, str] | None = None,
+                 actions: OperatorActions | None = None) -> None:
         self.node = TaskNode(MC, RobotProfile(MC, {}), None, transport,
                              NodeConfig(peer_sync_period_s={r: MC_SYNC_PERIOD_S for r in team}),
                              keyring=keyring, authorized=authorized)
@@ -114,6 +120,9 @@ class MissionControl:
         self.ground_grid_wanted = ground_grid_wanted
         self.sources = sources
         self.log = log
+        self.world = world
+        self.team_kinds = dict(team_kinds or {})
+        self.actions = actions
         #: The rough ground grid's points (empty when no source made one).
         self.grid_points = np.zeros((0, 2))
         #: Science results received (rock compositions, ground samples).
@@ -156,6 +165,8 @@ class MissionControl:
         self.node.app_inbox.clear()
         for s in self.sources:
             s.tick(self, t)
+        if self.actions is not None:
+            self.actions.tick(self, t)
 
     def relay(self, t: float) -> None:
         """A sync-only cycle (the end of a run)."""

@@ -9,6 +9,10 @@
 * ``dead_zones`` — the robots' outbox messages: how many were made, how many with no link
   (in a dead zone, or anywhere out of mission control's reach), how many mission control
   received, how long they waited, and the return-to-comm trips.
+* ``fixtures`` — every valve and button of the world: its joint at the end of the run
+  (closed / pressed, read from the physics alone), its task, who worked it, when the robot
+  saw its joint verified, the manipulation's time (arm command → joint verified, tool out)
+  and when mission control received the result.
 """
 
 from __future__ import annotations
@@ -19,12 +23,13 @@ import re
 import numpy as np
 
 from missions.evaluation import RunRecord, register_term
-from missions.indoor_control import OutboxReceiver, RadiationDesk, source_of
+from missions.indoor_control import FixtureDesk, OutboxReceiver, RadiationDesk, source_of
 
 #: Cells with less counting time than this are left out of the map error (s).
 MIN_CELL_S = 5.0
 _QUEUED = re.compile(r"^(\w+) queued message (\d+) on (\w+) (in a dead zone|with a link)$")
 _TRIP = re.compile(r"^(\w+) created return_to_comm ")
+_WORKED = re.compile(r"^(\w+) (?:closed|pressed) (valve|button) ([^,\s]+), verified by its joint$")
 
 
 def _stats(v: list[float]) -> dict:
@@ -115,6 +120,19 @@ def radiation_term(rec: RunRecord) -> dict:
             "detector_z_m": DETECTOR_Z_M}
 
 
+_STILL = re.compile(r"still queued (.*)$")
+
+
+def _queued_at_end(rec: RunRecord) -> int | None:
+    """Messages still in the robots' outboxes at the end, as the mission's end logged them
+    (read from the agents themselves); None when it logged nothing."""
+    for _t, kind, text in reversed(rec.events):
+        m = _STILL.search(text) if kind == "drain" else None
+        if m:
+            return sum(int(p.rsplit(" ", 1)[1]) for p in m.group(1).split(", ") if p)
+    return None
+
+
 def dead_zones_term(rec: RunRecord) -> dict:
     """Messages made without a link, their fate, their waits; return-to-comm trips."""
     made: dict[tuple[str, int], tuple[float, bool, str]] = {}
@@ -134,8 +152,19 @@ def dead_zones_term(rec: RunRecord) -> dict:
     waits_dead = [got[k].received - got[k].created for k in dead if k in got]
     missing = [k for k in made if k not in got]
     late = [k for k in missing if rec.t_end - made[k][0] <= 300.0]
+    queued = _queued_at_end(rec)
+    drain = [(t, text) for t, kind, text in rec.events if kind == "drain"]
+    drain_s = None
+    if len(drain) >= 2:
+        drain_s = round(drain[-1][0] - drain[0][0], 2)
     return {
         "messages": len(made),
+        # Nothing is dropped: an outbox keeps a message until mission control acknowledges
+        # it. "lost" counts those neither received nor still queued (must be 0).
+        "lost": None if queued is None else len(missing) - queued,
+        "queued_at_end": queued,
+        "drain_s": drain_s,
+        "drain_log": [text for _t, text in drain],
         "made_without_link": len(dead),
         "received": sum(1 for k in made if k in got),
         "received_made_without_link": sum(1 for k in dead if k in got),
@@ -151,6 +180,45 @@ def dead_zones_term(rec: RunRecord) -> dict:
     }
 
 
+def fixtures_term(rec: RunRecord) -> dict:
+    """Valves and buttons: the joint at the end, the task, who, when, how long."""
+    from worlds.valves import find_fixtures
+
+    desk = source_of(rec.mc, FixtureDesk)
+    if desk is None or not rec.sims:
+        return {"fixtures": 0}
+    scene = rec.sims[0].scene
+    found = find_fixtures(scene.model)
+    worked: dict[str, tuple[float, str]] = {}
+    for t, _kind, text in rec.events:
+        m = _WORKED.match(text)
+        if m and m.group(3) not in worked:
+            worked[m.group(3)] = (t, m.group(1))
+    out = {}
+    for key, tid in desk.tasks.items():
+        f = found.get(key)
+        task = rec.mc.db.get(tid)
+        res = desk.done.get(tid, {})
+        w = worked.get(tid)
+        out[key] = {
+            "task": tid, "kind": f.kind if f else None,
+            "joint_done": bool(f is not None and f.done(scene.data)),
+            "joint": round(f.position(scene.data), 4) if f else None,
+            "goal": round(f.goal, 4) if f else None,
+            "able": desk.able.get(key, []),
+            "stage_at_mc": task.stage.name.lower() if task is not None else None,
+            "by": w[1] if w else res.get("by"),
+            "verified_at_s": round(w[0], 2) if w else None,
+            "work_s": round(float(res["work_s"]), 2) if res.get("work_s") is not None else None,
+            "received_at_mc_s": round(res["t"], 2) if res else None,
+        }
+    n = len(out)
+    return {"fixtures": n, "joint_done": sum(v["joint_done"] for v in out.values()),
+            "verified_reported": sum(1 for v in out.values() if v["received_at_mc_s"] is not None),
+            "by_fixture": out}
+
+
 register_term("floor", floor_term, builtin=True)
 register_term("radiation", radiation_term, builtin=True)
 register_term("dead_zones", dead_zones_term, builtin=True)
+register_term("fixtures", fixtures_term, builtin=True)

@@ -11,6 +11,7 @@ is the ground truth (is there a science rock at the candidate?) flipped with pro
 from __future__ import annotations
 
 import heapq
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -138,3 +139,88 @@ def ground_grid(polygon: np.ndarray, spacing: float, inside: Callable[[np.ndarra
     gx, gy = np.meshgrid(xs, ys)
     pts = np.column_stack([gx.ravel(), gy.ravel()])
     return pts[inside(pts)]
+
+
+# ---------------------------------------------------------------------- levels of autonomy
+
+#: s between an operator's repeated velocity goals while driving a robot (a joystick's
+#: stream; each carries its end time, so a lost one costs nothing but a second).
+DRIVE_RESEND_S = 1.0
+
+
+class OperatorActions:
+    """Scheduled operator actions (``operators.actions``): assignments and teleoperation.
+
+    * **assign** — the named task goes to the named robot: mission control cancels it and
+      creates the same task reserved for that robot (``params.robot``; the others' planners
+      never take a task reserved for another), so the assignment travels as ordinary task
+      database updates. A task already done is left (logged).
+    * **drive** — from ``at_s`` to ``until_s`` mission control streams the velocity goal to
+      the robot over its delayed link (``TELEOP_CHANNEL`` of
+      :mod:`autonomy.connectivity`); the robot drops its task, its planner pauses, it
+      follows the goals (stopping short of obstacles on its own map: assisted), and at the
+      end it takes itself back.
+
+    Args:
+        actions: The scenario's ``operators.actions`` (validated).
+        resolve: ``resolve(name) -> task id or None``: a fixture's key to its task.
+    """
+
+    def __init__(self, actions: list, resolve: Callable[[str], str | None] | None = None
+                 ) -> None:
+        self.actions = sorted(actions, key=lambda a: a.at_s)
+        self.resolve = resolve or (lambda name: None)
+        self.done: set[int] = set()
+        self._next_send: dict[int, float] = {}
+        #: Task id as named → the reserved copy's id (what the assignments made).
+        self.assigned: dict[str, str] = {}
+
+    def tick(self, mc, t: float) -> None:
+        """Once a mission-control cycle: the actions now due."""
+        import json
+
+        from autonomy.connectivity import TELEOP_CHANNEL
+
+        for i, a in enumerate(self.actions):
+            if i in self.done or t < a.at_s:
+                continue
+            if a.assign is not None:
+                self.done.add(i)
+                self._assign(mc, t, a.assign.task, a.assign.robot)
+                continue
+            d = a.drive
+            if t >= d.until_s:
+                self.done.add(i)
+                mc.log(t, "operator", f"operator released {d.robot}")
+                continue
+            if t < self._next_send.get(i, -math.inf):
+                continue
+            if i not in self._next_send:
+                mc.log(t, "operator", f"operator drives {d.robot} (vx {d.vx:g}, vy {d.vy:g}, "
+                       f"wz {d.wz:g}) until {d.until_s:g} s")
+            self._next_send[i] = t + DRIVE_RESEND_S
+            mc.node.send_app(d.robot, TELEOP_CHANNEL, json.dumps(
+                {"vx": d.vx, "vy": d.vy, "wz": d.wz, "until": d.until_s, "sent": t}).encode())
+
+    def _assign(self, mc, t: float, name: str, robot: str) -> None:
+        from autonomy.tasks import Stage
+
+        tid = self.resolve(name) or name
+        task = mc.db.get(tid)
+        if task is None:
+            mc.log(t, "operator", f"operator assignment of {name} to {robot}: no such task")
+            return
+        if task.stage != Stage.LIVE:
+            mc.log(t, "operator", f"operator assignment of {name} to {robot}: the task is "
+                   f"already {task.stage.name.lower()}")
+            return
+        if task.params.get("robot") == robot:
+            self.assigned[tid] = tid
+            mc.log(t, "operator", f"operator assignment of {name} to {robot}: already its")
+            return
+        mc.db.cancel(tid)
+        params = {**task.params, "robot": robot, "assigned_by": "operator", "replaces": tid}
+        new = mc.create_task(task.kind, (task.x, task.y), params, task.duration)
+        self.assigned[tid] = new.id
+        mc.log(t, "operator", f"operator assigned {task.kind} {name} to {robot} "
+               f"({tid} -> {new.id})")

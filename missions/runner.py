@@ -54,7 +54,7 @@ from missions.effort import EffortTracker
 from missions.evaluation import CoverageTracker, RunRecord, evaluate
 from missions.invariants import InvariantChecker
 from missions.ledger import AgentLedger
-from missions.operators import OperatorDesk
+from missions.operators import OperatorActions, OperatorDesk
 from missions.recording import RecordingContext, panels
 from missions.robot_sim import (  # noqa: F401  (re-exported: tests and docs name them here)
     NEAR_FIELD,
@@ -285,9 +285,20 @@ class Mission:
             tr, self.base, [r.name for r in scn.team], self.keyring, set(self.keys_ids), desk,
             self.arena, scn.science.ground_grid_m, scn.task_times.ground_analysis_s,
             scn.task_times.xrf_measure_s, [make_mc_source(n) for n in names],
-            ground_grid_wanted=wanted, log=self._log,
+            ground_grid_wanted=wanted, log=self._log, world=self.world,
+            team_kinds={r.name: r.kind for r in scn.team},
+            actions=OperatorActions(scn.operators.actions) if scn.operators.actions else None,
         )
+        if self.mc.actions is not None:
+            self.mc.actions.resolve = self._fixture_task
         self.desk = desk
+
+    def _fixture_task(self, name: str) -> str | None:
+        """The task of the fixture ``name`` (``panel/valve/v``), for operator actions."""
+        from missions.indoor_control import FixtureDesk, source_of
+
+        desk = source_of(self.mc, FixtureDesk)
+        return desk.tasks.get(name) if desk is not None else None
 
     def _build_intruders(self) -> None:
         from missions.tools.intruder import Intruder
@@ -566,6 +577,14 @@ class Mission:
             self.camera.close()
         if self.opt.progress:
             print(file=sys.stderr)
+        if self.diverged is None:
+            try:
+                self._drain()
+            except PhysicsDiverged as exc:
+                self.diverged = {"t_s": round(exc.time, 2), "robot": exc.robot, "dof": exc.dof,
+                                 "what": exc.what}
+                self._log(exc.time, "fault", str(exc))
+                log.error("%s", exc)
         t_end = self.runner.time
         self._metrics(t_end)
         self.quiesce_s = self._quiesce(t_end)
@@ -575,6 +594,30 @@ class Mission:
                 p(self.recording, t_end)
             self.rec.close(t_end)
         return summary
+
+    def _drain(self, slice_s: float = 5.0) -> None:
+        """Indoor missions' end: the robots stop work and bring what waits in their outboxes
+        to mission control (back to good coverage, in physics), for up to
+        ``indoor.drain_s``; the log says how long it took and what was left."""
+        ind = self.scn.indoor
+        if ind is None or self.fleet is not None:
+            return
+        t0 = self.runner.time
+        if ind.drain_s <= 0:
+            self._log(t0, "drain", "mission end, no drain: still queued " + ", ".join(
+                f"{r.name} {r.agent.outbox_waiting}" for r in self.robots if r.alive))
+            return
+        waiting = {r.name: r.agent.end_mission(t0) for r in self.robots if r.alive}
+        self._log(t0, "drain", "mission end: outboxes hold " + ", ".join(
+            f"{k} {v}" for k, v in waiting.items()) + f"; the robots bring them back "
+            f"(up to {ind.drain_s:g} s)")
+        while self.runner.time < t0 + ind.drain_s - 1e-9:
+            if all(r.agent.outbox_waiting == 0 for r in self.robots if r.alive):
+                break
+            self.runner.run(min(slice_s, t0 + ind.drain_s - self.runner.time))
+        left = {r.name: r.agent.outbox_waiting for r in self.robots if r.alive}
+        self._log(self.runner.time, "drain", f"drain ended after {self.runner.time - t0:.1f} s; "
+                  "still queued " + ", ".join(f"{k} {v}" for k, v in left.items()))
 
     def _quiesce(self, t_end: float, max_s: float = 120.0, step: float = 0.5) -> float | None:
         """The final heal, then anti-entropy until every live replica is equal.

@@ -265,12 +265,52 @@ class CommsSpec(_Strict):
     random_blackouts: RandomBlackouts = RandomBlackouts()
 
 
+class AssignSpec(_Strict):
+    """An operator's assignment: ``task`` (a task id such as ``mc:3``, or a fixture's key
+    such as ``pump_panel/valve/drain``) goes to the robot ``robot``."""
+
+    task: Annotated[str, Field(min_length=1)]
+    robot: Annotated[str, Field(min_length=1)]
+
+
+class DriveSpec(_Strict):
+    """Assisted teleoperation: the operator drives ``robot`` with these velocity goals (its
+    body frame: m/s, m/s, rad/s) over the mission-control link until ``until_s``."""
+
+    robot: Annotated[str, Field(min_length=1)]
+    vx: Annotated[float, Field(ge=-1.5, le=1.5)] = 0.0
+    vy: Annotated[float, Field(ge=-1.0, le=1.0)] = 0.0
+    wz: Annotated[float, Field(ge=-1.0, le=1.0)] = 0.0
+    until_s: Pos
+
+
+class OperatorAction(_Strict):
+    """One scheduled operator action (levels of autonomy): at ``at_s``, either ``assign``
+    or ``drive``."""
+
+    at_s: NonNeg
+    assign: AssignSpec | None = None
+    drive: DriveSpec | None = None
+
+    @model_validator(mode="after")
+    def _one(self) -> OperatorAction:
+        if (self.assign is None) == (self.drive is None):
+            raise ValueError("expected exactly one of assign: {task, robot} or drive: "
+                             "{robot, vx, vy, wz, until_s}")
+        if self.drive is not None and self.drive.until_s <= self.at_s:
+            raise ValueError(f"drive.until_s: {self.drive.until_s:g} s is not after at_s "
+                             f"({self.at_s:g} s)")
+        return self
+
+
 class OperatorSpec(_Strict):
-    """Mission control's operators."""
+    """Mission control's operators (``actions``: scheduled assignments and teleoperation;
+    none by default, as in ESRIC)."""
 
     count: Annotated[int, Field(ge=1, le=20)] = 1
     review_time_s: NonNeg = 30.0
     error_rate: Frac = 0.05
+    actions: list[OperatorAction] = Field(default_factory=list)
 
 
 class PlannerSpec(_Strict):
@@ -497,6 +537,9 @@ class IndoorSpec(_Strict):
     survey_spacing_m: Pos = 3.0
     dwell_s: Pos = 10.0
     alarm_usv_h: Pos = 20.0
+    #: s the mission's end may take for the robots to bring their queued messages back
+    #: to mission control (they stop work, go to good coverage, send); 0: none.
+    drain_s: NonNeg = 300.0
 
 
 class Scenario(_Strict):
@@ -545,6 +588,12 @@ class Scenario(_Strict):
                 if self.floor_plan.room_at(r.start.x, r.start.y) is None:
                     raise ValueError(f"team[{i}].start: ({r.start.x}, {r.start.y}) is not "
                                      "inside any room of the floor plan")
+        for i, a in enumerate(self.operators.actions):
+            part = a.assign or a.drive
+            which = "assign" if a.assign is not None else "drive"
+            if part.robot not in names:
+                raise ValueError(f"operators.actions[{i}].{which}.robot: {part.robot!r} is not "
+                                 f"in the team {names}")
         for i, sw in enumerate(self.mission.swaps):
             if sw.robot is not None and sw.robot not in names:
                 raise ValueError(f"mission.swaps[{i}].robot: {sw.robot!r} is not in the team {names}")

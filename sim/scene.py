@@ -157,6 +157,10 @@ def build_scene(world: World, placements: list[Placement], with_controllers: boo
     spec = mujoco.MjSpec()
     _set_options(spec, gravity)
     add_terrain(spec, world)
+    # Worlds with fixtures in physics (the indoor world's valves and buttons) add them here.
+    add_fixtures = getattr(world, "add_fixtures", None)
+    if add_fixtures is not None:
+        add_fixtures(spec)
     defs: dict[str, RobotDefinition] = {}
     for p in placements:
         if not world.terrain.contains(p.x, p.y, margin=1.0):

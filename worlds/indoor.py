@@ -88,13 +88,30 @@ class Doorway(_Strict):
 
 
 class Valve(_Strict):
-    """A valve on a panel (placed now, turned by the manipulation work): ``at_m`` along
-    the panel from its left edge, ``height_m`` above the floor."""
+    """A fixture on a panel: ``at_m`` along the panel from its wall-start end (the same
+    direction as the panel's own ``at_m``), ``height_m`` of its centre above the floor.
+
+    ``kind``: ``handwheel`` (a gate valve, ``turns`` full turns to close against
+    ``torque_nm`` of running torque), ``ball`` (a quarter-turn valve: ``turns`` 0.25 unless
+    given) or ``button`` (a push button; turns and torque do not apply). Unset figures are
+    those of :mod:`worlds.valves` (a 1/2" gate valve: 4 turns, 6 N m).
+    """
 
     name: Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]*$")]
     at_m: NonNegF
-    height_m: PosF = 1.0
+    height_m: PosF = 0.8
     kind: Literal["handwheel", "ball", "button"] = "handwheel"
+    turns: PosF | None = None
+    torque_nm: PosF | None = None
+
+    def figures(self) -> tuple[float, float]:
+        """(turns, running torque N m) of a valve, defaults filled in."""
+        from worlds import valves as V
+
+        turns = self.turns if self.turns is not None else (0.25 if self.kind == "ball"
+                                                             else V.TURNS)
+        return float(turns), float(self.torque_nm if self.torque_nm is not None
+                                   else V.RUN_TORQUE)
 
 
 class Panel(_Strict):
@@ -258,10 +275,7 @@ def check_plan(plan: FloorPlan) -> None:
         lo, hi = _along_wall(plan, where, p.room, p.wall, p.at_m - p.width_m / 2,
                              p.at_m + p.width_m / 2)
         _clear_of_doors(plan, where, p.room, p.wall, lo, hi)
-        for k, v in enumerate(p.valves):
-            if v.at_m > p.width_m or v.height_m > p.height_m:
-                raise ValueError(f"{where}.valves[{k}] {v.name!r}: outside its panel "
-                                 f"({p.width_m} m wide, {p.height_m} m tall)")
+        _check_fixtures(where, p)
     for i, pr in enumerate(plan.pipes):
         where = f"pipes[{i}]"
         if pr.to_m <= pr.from_m:
@@ -280,6 +294,55 @@ def check_plan(plan: FloorPlan) -> None:
     if not plan.mc_rooms():
         raise ValueError("radio.mc_rooms: no room has a mission-control link (name one, or "
                          "give a room kind: entry)")
+
+
+def _check_fixtures(where: str, p: Panel) -> None:
+    """A panel's valves and buttons: each on its plate, none overlapping another."""
+    for k, v in enumerate(p.valves):
+        r = fixture_model(v).footprint
+        if v.kind == "button" and (v.turns is not None or v.torque_nm is not None):
+            raise ValueError(f"{where}.valves[{k}] {v.name!r}: a button has no turns or "
+                             "torque_nm (its force is the standard 5 N)")
+        if (v.at_m - r < -EPS or v.at_m + r > p.width_m + EPS or v.height_m - r < -EPS
+                or v.height_m + r > p.height_m + EPS):
+            raise ValueError(f"{where}.valves[{k}] {v.name!r}: outside its panel (at_m "
+                             f"{v.at_m}, height_m {v.height_m}, radius {r:.3f} m on a "
+                             f"{p.width_m} m wide, {p.height_m} m tall panel)")
+    if not p.valves:
+        return
+    try:
+        fixture_panel(p).validate()
+    except ValueError as e:
+        raise ValueError(f"{where}: {e}") from None
+
+
+def fixture_model(v: Valve):
+    """The :mod:`worlds.valves` fixture of a plan's valve entry (u, v still zero)."""
+    from worlds import valves as V
+
+    if v.kind == "button":
+        return V.Button(v.name)
+    turns, torque = v.figures()
+    return V.Valve(v.name, turns=turns, torque=torque)
+
+
+def fixture_panel(p: Panel):
+    """The :class:`worlds.valves.Panel` of a plan's panel: its plate is the panel's front
+    (``width_m`` x ``height_m``), each fixture at ``u`` (to the left seen from the front)
+    and ``v`` (up from the plate's centre)."""
+    import dataclasses
+
+    from worlds import valves as V
+
+    # The plate's left (y = z x its outward normal) points along the wall, away from its
+    # start, for the north and west walls (the face looks south / east), back otherwise.
+    sign = 1.0 if p.wall in ("north", "west") else -1.0
+    valves, buttons = [], []
+    for v in p.valves:
+        f = dataclasses.replace(fixture_model(v), u=sign * (v.at_m - p.width_m / 2),
+                                v=v.height_m - p.height_m / 2)
+        (buttons if v.kind == "button" else valves).append(f)
+    return V.Panel(p.name, p.width_m, p.height_m, tuple(valves), tuple(buttons))
 
 
 def _along_wall(plan: FloorPlan, where: str, room: str, side: Side, a: float, b: float
@@ -416,6 +479,80 @@ def equipment(plan: FloorPlan) -> list[Equipment]:
     return out
 
 
+#: Yaw (rad) a panel's face looks toward, by the wall it stands against (into the room).
+_FACING = {"south": math.pi / 2, "north": -math.pi / 2, "west": 0.0, "east": math.pi}
+
+
+@dataclass(frozen=True)
+class FixtureSpot:
+    """Where one valve or button of the plan is, for the task that works it.
+
+    Attributes:
+        key: Its joint's name in the compiled model (``panel/valve/name``).
+        kind: ``valve`` or ``button`` (the task kind).
+        x: Plan position of the wheel's centre / the cap (m).
+        y: Plan position (m).
+        z: Height of its centre above the floor (m).
+        normal: Yaw the panel's face looks toward (rad): the worker stands on that side.
+        proud: How far it stands out of the plate's face (m).
+        turns: Full turns to close (valves; 0 for buttons).
+        torque: Running torque to turn it (N m; 0 for buttons).
+    """
+
+    key: str
+    kind: str
+    x: float
+    y: float
+    z: float
+    normal: float
+    proud: float
+    turns: float = 0.0
+    torque: float = 0.0
+
+
+@dataclass(frozen=True)
+class PanelMount:
+    """A plan panel's plate as :func:`worlds.valves.add_panel` builds it, and its fixtures."""
+
+    panel: object  # worlds.valves.Panel (imported lazily: mujoco)
+    pos: tuple[float, float, float]
+    yaw: float
+    fixtures: tuple[FixtureSpot, ...]
+
+
+def panel_mounts(plan: FloorPlan) -> list[PanelMount]:
+    """Every panel with fixtures: its plate on the front face of the panel's cabinet."""
+    from worlds import valves as V
+
+    out = []
+    for p in plan.panels:
+        if not p.valves:
+            continue
+        lo, hi = _along_wall(plan, "panels", p.room, p.wall, p.at_m - p.width_m / 2,
+                             p.at_m + p.width_m / 2)
+        axis, c, _lo, _hi = plan.room(p.room).wall(p.wall)
+        inward = 1.0 if p.wall in ("south", "west") else -1.0
+        face = c + inward * (plan.wall_thickness_m / 2 + p.depth_m)
+        mid = (lo + hi) / 2
+        pos = (mid, face, p.height_m / 2) if axis == "h" else (face, mid, p.height_m / 2)
+        yaw = _FACING[p.wall]
+        n = np.array([math.cos(yaw), math.sin(yaw)])
+        left = np.array([-n[1], n[0]])
+        panel = fixture_panel(p)
+        spots = []
+        for f in (*panel.valves, *panel.buttons):
+            valve = isinstance(f, V.Valve)
+            proud = V.STEM_LENGTH if valve else V.BUTTON_PROUD
+            xy = np.array(pos[:2]) + f.u * left + proud * n
+            spots.append(FixtureSpot(
+                f"{p.name}/{'valve' if valve else 'button'}/{f.name}",
+                "valve" if valve else "button", round(float(xy[0]), 4), round(float(xy[1]), 4),
+                p.height_m / 2 + f.v, yaw, proud, f.turns if valve else 0.0,
+                f.torque if valve else 0.0))
+        out.append(PanelMount(panel, pos, yaw, tuple(spots)))
+    return out
+
+
 @dataclass(frozen=True)
 class IndoorWorld(World):
     """A :class:`World` built from a floor plan; keeps the plan and its wall pieces.
@@ -429,6 +566,21 @@ class IndoorWorld(World):
 
     plan: FloorPlan | None = None
     walls: tuple[WallBox, ...] = field(default_factory=tuple)
+
+    def fixtures(self) -> list[FixtureSpot]:
+        """Every valve and button of the plan (where, which way it faces, how stiff)."""
+        return [f for m in panel_mounts(self.plan) for f in m.fixtures] if self.plan else []
+
+    def add_fixtures(self, spec) -> None:
+        """Build the plan's panels with their valves and buttons into a scene's spec
+        (``sim/scene.py`` calls it after the terrain; a plan without fixtures adds nothing).
+        """
+        if self.plan is None:
+            return
+        from worlds.valves import add_panel
+
+        for m in panel_mounts(self.plan):
+            add_panel(spec, m.panel, m.pos, m.yaw)
 
 
 def _raise_floor(z: np.ndarray, res: float, origin: tuple[float, float], box: WallBox,

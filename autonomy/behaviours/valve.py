@@ -6,7 +6,9 @@ fixture's (x, y) in plan view; its params may say where to stand:
 * ``normal`` — the panel's facing, rad (the direction its face looks): the robot stands on
   that side, ``standoff`` metres out, facing the panel. Without it the robot stands off
   along its own line of approach;
-* ``standoff`` — m from the fixture to the robot's base (default :data:`STANDOFF`);
+* ``standoff`` — m from the fixture to the robot's base (default: the robot kind's
+  distance to the plate's face, :data:`FACE_STANDOFF`, less ``proud``, how far the fixture
+  stands out of the face; else :data:`STANDOFF`);
 * ``turns`` — the valve's turns to close, for the give-up time only.
 
 Steps: stow the arm, go to the stand-off, face the fixture, then the manipulation itself —
@@ -50,6 +52,11 @@ if TYPE_CHECKING:
 #: m, fixture to the robot's base when the task says nothing (a panel 0.9-1.1 m ahead is in
 #: reach of both the Spot Arm and the Husky's UR10).
 STANDOFF = 1.0
+#: m, the robot's base to the panel's face by robot kind: where its arm's valve tests stand
+#: (tests/robots/test_valves.py: the Husky 1.2 m from the face, the knob circle in the
+#: UR10's sweet spot; tests/robots/test_spot_arm.py: Spot 0.95 m, the knob circle 0.6-0.8 m
+#: from the arm's shoulder, inside its 0.984 m reach).
+FACE_STANDOFF = {"husky": 1.2, "spot_arm": 0.95}
 #: s, the manipulation's give-up time: the approach and the retreat ...
 GIVE_UP_BASE_S = 40.0
 #: ... plus this per turn of a valve (the slowest arm turns one in ~12 s).
@@ -65,10 +72,15 @@ def give_up_after(task: Task) -> float:
     return GIVE_UP_BASE_S + GIVE_UP_PER_TURN_S * max(turns, 0.0)
 
 
-def stand_off(task: Task, obs: Observation) -> tuple[float, float]:
-    """Where the robot stands to work the fixture (see the module docstring)."""
+def stand_off(task: Task, obs: Observation, kind: str = "") -> tuple[float, float]:
+    """Where the robot (of ``kind``) stands to work the fixture (see the module docstring)."""
     p, u, _ = approach(task, obs)
-    d = float(task.params.get("standoff", STANDOFF))
+    if "standoff" in task.params:
+        d = float(task.params["standoff"])
+    elif kind in FACE_STANDOFF:
+        d = FACE_STANDOFF[kind] - float(task.params.get("proud", 0.0))
+    else:
+        d = STANDOFF
     if "normal" in task.params:
         n = float(task.params["normal"])
         return xy(p + d * np.array([math.cos(n), math.sin(n)]))
@@ -144,7 +156,7 @@ class FixtureBehaviour(Behaviour):
         work = Manipulate(pose, point, give_up_after(task))
         return [
             ArmTo("stowed"),
-            GoTo(stand_off(task, obs), tol=0.15),
+            GoTo(stand_off(task, obs, config.kind), tol=0.15),
             Face(point),
             work,
             ArmTo("stowed"),

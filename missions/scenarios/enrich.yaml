@@ -2,8 +2,9 @@
 # building of concrete rooms and its radiation; two rooms are shielded (no radio inside),
 # mission control is reachable from the entry hall only, and walls cost the radio 12 dB
 # each. Robots map where their radio worked and go back to good coverage when something
-# must reach mission control. Valves on the panels come with the manipulation work
-# (panels[*].valves, validated now).
+# must reach mission control. Mission control has the plant's drawings: the valves and
+# buttons on the panels become tasks, sized to the arms (the Husky's UR10 closes the 6 N m
+# gate valve; Spot's arm, 2 N m at most, shares the small ones and the buttons).
 name: enrich
 description: ENRICH nuclear-plant analogue indoors, Spot + ANYmal + Husky; radio dead zones, radiation mapping
 seed: 1
@@ -35,10 +36,24 @@ floor_plan:
     - {room: reactor_hall, wall: south, from_m: 1.0, to_m: 6.0, height_m: 0.8, depth_m: 0.35}
     - {room: pump_room, wall: east, from_m: 1.0, to_m: 6.0, height_m: 0.8, depth_m: 0.4}
   panels:
-    # Valves go here with the manipulation work (handwheels / buttons; validated against
-    # the panel's size now).
-    - {name: hall_panel, room: reactor_hall, wall: north, at_m: 4.0, width_m: 1.2, valves: []}
-    - {name: pump_panel, room: pump_room, wall: south, at_m: 3.0, width_m: 1.0, valves: []}
+    # Valves and buttons: at_m along the panel from its wall-start end, height_m of the
+    # centre above the floor (0.75-0.8 m: where both arms' valve tests work them).
+    - name: hall_panel
+      room: reactor_hall
+      wall: north
+      at_m: 4.0
+      width_m: 1.2
+      valves:
+        - {name: coolant, kind: handwheel, at_m: 0.35, height_m: 0.8, turns: 4, torque_nm: 6.0}  # 1/2" gate valve: UR10 only
+        - {name: scram, kind: button, at_m: 0.9, height_m: 0.8}
+    - name: pump_panel
+      room: pump_room
+      wall: south
+      at_m: 3.0
+      width_m: 1.0
+      valves:
+        - {name: drain, kind: handwheel, at_m: 0.3, height_m: 0.75, turns: 2, torque_nm: 2.0}  # instrument valve: either arm
+        - {name: pump_stop, kind: button, at_m: 0.75, height_m: 0.75}
   ramps:
     - {x: 12.0, y: 2.0, axis: y, length_m: 3.6, width_m: 0.4, height_m: 0.04}   # cable ramp across the corridor
   sources:
@@ -57,10 +72,11 @@ indoor:
   alarm_usv_h: 20
 team:
   - name: spot
-    kind: spot
+    kind: spot_arm             # Spot carrying the Spot Arm (paper §3.3)
     lidar: {rate_hz: 1.0}
     start: {x: 2.0, y: 2.0, yaw: 0.0}
-    type_values: {exploration: 30.0, radiation_mapping: 18.0, return_to_comm: 60.0, recharge: 0.0}
+    type_values: {exploration: 30.0, radiation_mapping: 18.0, return_to_comm: 60.0, recharge: 0.0,
+                  valve: 45.0, button: 45.0}
   - name: anymal
     kind: anymal
     lidar: {rate_hz: 1.0}
@@ -70,7 +86,8 @@ team:
     kind: husky
     lidar: {rate_hz: 1.0}
     start: {x: 5.5, y: 2.0, yaw: 0.0}
-    type_values: {radiation_mapping: 30.0, exploration: 10.0, return_to_comm: 60.0, recharge: 0.0}
+    type_values: {radiation_mapping: 30.0, exploration: 10.0, return_to_comm: 60.0, recharge: 0.0,
+                  valve: 45.0, button: 45.0}
 operators:
   count: 1
 comms:
@@ -88,11 +105,13 @@ security:
     anymal: 616e796d616c2d6b65792d30303032
     husky: 6875736b792d6b65792d30303033
 mission:
-  task_sources: [outbox_receiver, radiation_desk, frontiers, radiation_survey, return_to_comm]
+  task_sources: [outbox_receiver, radiation_desk, fixture_desk, frontiers, radiation_survey, return_to_comm]
   behaviours:
     exploration: explore
     radiation_mapping: radiation_mapping
     return_to_comm: return_to_comm
     recharge: recharge
-  evaluation: [coverage, floor, robots, tasks, comms, reliability, radiation, dead_zones]
+    valve: turn_valve
+    button: press_button
+  evaluation: [coverage, floor, robots, tasks, comms, reliability, radiation, dead_zones, fixtures]
   recording: [robots, coverage, tasks, paths, maps, log]

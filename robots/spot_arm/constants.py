@@ -36,6 +36,10 @@ REACH = 0.984  # m, extended [ARM]
 MASS = 8.0  # kg including the gripper [ARM]
 PAYLOAD_LIFT = 11.0  # kg [ARM]
 PAYLOAD_CONTINUOUS = 5.0  # kg at 0.5 m [ARM]
+# N m, the stiffest valve the Spot Arm closes (measured in tests/robots/test_spot_arm.py: a
+# 2 N m valve on a 0.1 m rim closes; at 3 N m the braced body yields and the socket stalls).
+# The 20 N rim pull is what a 32 kg quadruped standing on its legs can react 0.9 m ahead.
+VALVE_TORQUE_MAX = 2.0
 CLAMP_FORCE = 130.0  # N, peak [ARM]
 
 SHOULDER_POS = (0.292, 0.0, 0.188)  # m, arm mount on the body frame [URDF]
@@ -92,14 +96,16 @@ CAPABILITIES = Capabilities(
     battery_wh=SPOT.BATTERY_WH,
     power_idle_w=SPOT.POWER_IDLE_W,
     power_per_mps_w=SPOT.POWER_PER_MPS_W,
-    task_kinds=("exploration", "rock_candidate", "recharge", "valve", "button"),
+    task_kinds=("exploration", "rock_candidate", "recharge", "valve", "button",
+                # indoor missions (ENRICH): a dosimeter and a radio, as on every robot
+                "radiation_mapping", "return_to_comm"),
     lidar=SensorMount(SPOT.LIDAR_POS, 0.0),
     camera=SensorMount(SPOT.CAMERA_POS, SPOT.CAMERA_PITCH),
     stand_height=SPOT.STAND_HEIGHT,
     legged=True,
     extras={"mass_kg": SPOT.TOTAL_MASS + MASS, "max_step_height_m": 0.3,
             "arm_reach_m": REACH, "arm_dof": float(DOF), "arm_mass_kg": MASS,
-            "arm_payload_kg": PAYLOAD_LIFT},
+            "arm_payload_kg": PAYLOAD_LIFT, "valve_torque_max_nm": VALVE_TORQUE_MAX},
     # The arm is there (behaviours keep their arm steps), but not the instruments: the
     # task kinds leave out rock and ground analysis.
     arm=True,

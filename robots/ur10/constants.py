@@ -95,3 +95,9 @@ STOWED_Q: tuple[float, ...] = tuple(
 # else — the rest of the scene, ESRIC included, is unchanged. [EST] 12 cm out of the flange.
 TIP_LENGTH = 0.12  # m, flange to the socket's mouth
 TIP_SITE = "tip"  # at the socket's mouth, z along the tool axis (the flange's z)
+
+# The stiffest valve this arm is trusted with (N m of running torque): the 1/2" gate valve of
+# worlds/valves.py (6 N m x 4 turns) closes in 29.2 s (measured, NOTES-valves). Stiffer ones
+# were not measured; the joints' [TQ] limits are far above the 6 N m at the rim, but the
+# Husky's base, not the arm, then takes the reaction — untested, so not claimed.
+VALVE_TORQUE_MAX = 6.0
