@@ -194,8 +194,11 @@ def fixtures_term(rec: RunRecord) -> dict:
         m = _WORKED.match(text)
         if m and m.group(3) not in worked:
             worked[m.group(3)] = (t, m.group(1))
+    moved = getattr(getattr(rec.mc, "actions", None), "assigned", {}) or {}
     out = {}
     for key, tid in desk.tasks.items():
+        while tid in moved and moved[tid] != tid:  # an operator gave it to a robot
+            tid = moved[tid]
         f = found.get(key)
         task = rec.mc.db.get(tid)
         res = desk.done.get(tid, {})
@@ -206,6 +209,7 @@ def fixtures_term(rec: RunRecord) -> dict:
             "joint": round(f.position(scene.data), 4) if f else None,
             "goal": round(f.goal, 4) if f else None,
             "able": desk.able.get(key, []),
+            "assigned_to": task.params.get("robot") if task is not None else None,
             "stage_at_mc": task.stage.name.lower() if task is not None else None,
             "by": w[1] if w else res.get("by"),
             "verified_at_s": round(w[0], 2) if w else None,

@@ -93,6 +93,18 @@ def test_stand_off_follows_the_panel_normal_else_the_approach() -> None:
     assert stand_off(_task(), obs) == pytest.approx((8.0, 9.0))  # along its approach
 
 
+def test_each_arm_stands_where_its_valve_tests_work_the_panel() -> None:
+    obs = Observation(0.0, 8.0, 2.0, 0.0)
+    # The wheel 8 cm out of the plate: the Husky's base 1.2 m from the face, Spot's 0.95 m.
+    t = _task(normal=math.pi / 2, proud=0.08)
+    assert stand_off(t, obs, "husky") == pytest.approx((8.0, 10.0 + 1.2 - 0.08))
+    assert stand_off(t, obs, "spot_arm") == pytest.approx((8.0, 10.0 + 0.95 - 0.08))
+    # A task's own stand-off wins; an unknown kind keeps the default.
+    assert stand_off(_task(normal=math.pi / 2, standoff=0.5), obs, "husky") == pytest.approx(
+        (8.0, 10.5))
+    assert stand_off(t, obs, "rover") == pytest.approx((8.0, 11.0))
+
+
 def _run(ctx: FakeRobot, arm_reached_after: float | None, seconds: float = 200.0):
     """Run the execution at 4 Hz; the arm reports reached ``arm_reached_after`` s after the
     fixture command first came (None: never). Returns the commands' arm poses by time."""

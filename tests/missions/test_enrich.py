@@ -17,8 +17,16 @@ def test_enrich_loads_with_its_indoor_parts() -> None:
     assert {"floor", "radiation", "dead_zones"} <= set(scn.mission.evaluation)
     dead = [r.name for r in scn.floor_plan.rooms if r.dead_zone]
     assert dead == ["vault", "shielded_lab"] and scn.floor_plan.mc_rooms() == ["entry"]
-    # The panels are there for valves later; none yet.
-    assert [p.valves for p in scn.floor_plan.panels] == [[], []]
+    # The panels carry valves and buttons; mission control makes them tasks.
+    assert [[v.kind for v in p.valves] for p in scn.floor_plan.panels] == [
+        ["handwheel", "button"], ["handwheel", "button"]]
+    assert "fixture_desk" in scn.mission.task_sources and "fixtures" in scn.mission.evaluation
+    # Spot carries the arm; both arms value the fixtures.
+    kinds = {r.name: r.kind for r in scn.team}
+    assert kinds["spot"] == "spot_arm"
+    for r in scn.team:
+        if r.name in ("spot", "husky"):
+            assert {"valve", "button"} <= set(r.type_values)
 
 
 def test_esric_has_no_indoor_parts() -> None:
@@ -40,4 +48,6 @@ def test_a_short_enrich_run_maps_counts_and_keeps_every_message(tmp_path) -> Non
     assert dz["messages"] > 0
     # The outbox drops nothing: what mission control has not got is still waiting.
     assert dz["received"] + dz["undelivered_at_end"] == dz["messages"]
+    # The mission's end brought them back (drain): nothing lost, nothing left queued.
+    assert dz["lost"] == 0 and dz["queued_at_end"] == 0 and dz["undelivered_at_end"] == 0
     assert s["reliability"]["lost"] == 0 and s["reliability"]["unexpected"] == 0

@@ -98,6 +98,14 @@ def test_mujoco_and_the_lidar_see_the_walls_and_the_map_marks_them() -> None:
     ("floor_plan.panels[0].at_m=15.6", "floor_plan: panels[0]: "),
     ("floor_plan.panels[0].valves=[{name: v1, at_m: 2.0}]",
      "floor_plan: panels[0].valves[0] 'v1': outside its panel"),
+    ("floor_plan.panels[0].valves[0].at_m=0.05",  # the rim would stick out past the edge
+     "floor_plan: panels[0].valves[0] 'coolant': outside its panel"),
+    ("floor_plan.panels[0].valves[1].at_m=0.45",
+     "floor_plan: panels[0]: panel 'hall_panel': 'coolant' and 'scram' overlap"),
+    ("floor_plan.panels[1].valves[1].torque_nm=3",
+     "floor_plan: panels[1].valves[1] 'pump_stop': a button has no turns or torque_nm"),
+    ("floor_plan.panels[0].valves[0].torque_nm=-1",
+     "floor_plan.panels[0].valves[0].torque_nm: expected a value greater than 0, got -1"),
     ("floor_plan.sources[0].x=40", "floor_plan: sources[0] 'hall_source': (40.0, 9.0) is not inside"),
     ("team[0].start.x=-0.5", "team[0].start: (-0.5, 2.0) is not inside any room"),
     ("floor_plan.panels[0].room=attic", "floor_plan: panels[0].room: unknown room 'attic'"),
@@ -108,6 +116,43 @@ def test_bad_floor_plans_fail_with_one_line_naming_the_field(override: str, fiel
     msg = str(e.value)
     assert "\n" not in msg
     assert msg.startswith("enrich.yaml: ") and field in msg
+
+
+def test_the_panels_valves_and_buttons_are_in_physics_where_the_tasks_say() -> None:
+    from sim.scene import Placement, build_scene  # noqa: F401  (the scene path is the mission's)
+    from worlds.indoor import panel_mounts
+    from worlds.valves import find_fixtures
+
+    scn = load_scenario("enrich")
+    w = build_indoor(scn.floor_plan)
+    spots = {f.key: f for f in w.fixtures()}
+    assert sorted(spots) == ["hall_panel/button/scram", "hall_panel/valve/coolant",
+                             "pump_panel/button/pump_stop", "pump_panel/valve/drain"]
+    coolant = spots["hall_panel/valve/coolant"]
+    # The hall panel: on the reactor hall's north wall (y = 14), 4 m from its west end
+    # (x = 8), 1.2 m wide; the valve 0.35 m from the panel's west edge, its wheel 8 cm out
+    # of the plate on the cabinet's face (wall half-thickness 0.15 + depth 0.25).
+    assert (coolant.x, coolant.y) == pytest.approx((8.0 + 4.0 - 0.6 + 0.35, 14.0 - 0.4 - 0.08))
+    assert coolant.normal == pytest.approx(-math.pi / 2)  # it faces south, into the hall
+    assert (coolant.turns, coolant.torque) == (4.0, 6.0)
+    assert spots["pump_panel/valve/drain"].torque == 2.0
+    spec = mujoco.MjSpec()
+    add_terrain(spec, w)
+    w.add_fixtures(spec)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    found = find_fixtures(model)
+    assert set(found) == set(spots)
+    for key, f in found.items():
+        assert f.centre(data) == pytest.approx((spots[key].x, spots[key].y, spots[key].z), abs=1e-3)
+        # Into the plate is away from the room: the opposite of the panel's facing.
+        n = spots[key].normal
+        assert f.inward(data)[:2] == pytest.approx((-math.cos(n), -math.sin(n)), abs=1e-6)
+        assert not f.done(data)  # open / released at the start
+    # The valve's stiffness is the plan's: 6 N m of dry friction on the coolant valve.
+    assert model.dof_frictionloss[model.jnt_dofadr[found["hall_panel/valve/coolant"].joint]] == 6.0
+    assert len(panel_mounts(scn.floor_plan)) == 2
 
 
 def test_a_panel_across_a_doorway_is_refused() -> None:

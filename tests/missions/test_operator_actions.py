@@ -1,0 +1,48 @@
+"""Scheduled operator actions (levels of autonomy): the schema's one-line errors, ESRIC
+without any, and an assignment honoured in a run of the ENRICH mission."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from missions.runner import RunOptions, run_scenario
+from missions.scenario import ScenarioError, load_scenario
+
+
+@pytest.mark.parametrize("override, message", [
+    ("operators.actions=[{at_s: 5, assign: {task: mc:1, robot: rover}}]",
+     "operators.actions[0].assign.robot: 'rover' is not in the team"),
+    ("operators.actions=[{at_s: 5, drive: {robot: anymal, vx: 0.3, until_s: 4}}]",
+     "operators.actions[0]: drive.until_s: 4 s is not after at_s (5 s)"),
+    ("operators.actions=[{at_s: 5}]",
+     "operators.actions[0]: expected exactly one of assign: {task, robot} or drive"),
+    ("operators.actions=[{at_s: 5, drive: {robot: anymal, vx: 3.0, until_s: 9}}]",
+     "operators.actions[0].drive.vx: expected a value less than or equal to 1.5"),
+    ("operators.actions=[{at_s: -1, assign: {task: mc:1, robot: spot}}]",
+     "operators.actions[0].at_s: expected a value greater than or equal to 0"),
+])
+def test_bad_operator_actions_fail_with_one_line_naming_the_field(override: str, message: str
+                                                                  ) -> None:
+    with pytest.raises(ScenarioError) as e:
+        load_scenario("enrich", [override])
+    msg = str(e.value)
+    assert "\n" not in msg and msg.startswith("enrich.yaml: ") and message in msg, msg
+
+
+def test_esric_has_no_operator_actions() -> None:
+    assert load_scenario("esric").operators.actions == []
+
+
+@pytest.mark.slow
+def test_an_operator_assignment_is_honoured_in_the_mission(tmp_path) -> None:
+    # The pump-room button would go to whichever arm plans it; the operator gives it to
+    # Spot. Only Spot may then press it, and it does, verified by the joint.
+    scn = load_scenario("enrich", [
+        "operators.actions=[{at_s: 2, assign: {task: pump_panel/button/pump_stop, robot: spot}}]",
+        "indoor.drain_s=0"])
+    s = run_scenario(scn, RunOptions(duration_s=150.0, record=False, out_dir=tmp_path))
+    fx = s["fixtures"]["by_fixture"]["pump_panel/button/pump_stop"]
+    assert fx["by"] == "spot" and fx["joint_done"], json.dumps(fx)
+    assert fx["assigned_to"] == "spot"
