@@ -72,6 +72,12 @@ class ConnectivityMap:
         ny = max(int(math.ceil((bounds[3] - bounds[1]) / cell)), 1)
         self.sum = np.zeros((ny, nx))
         self.n = np.zeros((ny, nx), np.int32)
+        # Quality-weighted sums of the reading positions: a cell's comm point is where in
+        # it the link was good, not its centre (a cell across a doorway averaged good from
+        # the readings on the covered side, and its centre, in the doorway, had no link: a
+        # robot went there and held without a link, trip after trip).
+        self.qx = np.zeros((ny, nx))
+        self.qy = np.zeros((ny, nx))
 
     def _cell(self, x: float, y: float) -> tuple[int, int] | None:
         ix = int((x - self.origin[0]) // self.cell)
@@ -85,6 +91,8 @@ class ConnectivityMap:
         if c is not None:
             self.sum[c] += quality
             self.n[c] += 1
+            self.qx[c] += quality * x
+            self.qy[c] += quality * y
 
     def quality_at(self, x: float, y: float) -> float:
         """Mean quality measured in the cell of (x, y); NaN where never measured."""
@@ -98,7 +106,8 @@ class ConnectivityMap:
         return self.n > 0
 
     def good_points(self, threshold: float, interior_m: float = 0.0) -> np.ndarray:
-        """Centres (K, 2) of the cells whose mean quality is at least ``threshold``; with
+        """Comm points (K, 2) of the cells whose mean quality is at least ``threshold`` (each
+        the quality-weighted mean of the positions its readings were taken at); with
         ``interior_m``, only those whose every cell within it is measured good too (a
         place inside the covered room, not in its doorway) when there are any."""
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -111,8 +120,8 @@ class ConnectivityMap:
             if inner.any():
                 good = inner
         iy, ix = np.nonzero(good)
-        return np.stack([self.origin[0] + (ix + 0.5) * self.cell,
-                         self.origin[1] + (iy + 0.5) * self.cell], axis=1)
+        w = np.maximum(self.sum[iy, ix], 1e-12)
+        return np.stack([self.qx[iy, ix] / w, self.qy[iy, ix] / w], axis=1)
 
     def nearest_good(self, x: float, y: float, threshold: float,
                      distances: Callable[[tuple[float, float], np.ndarray], np.ndarray] | None = None,

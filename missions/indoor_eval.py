@@ -9,8 +9,9 @@
 * ``dead_zones`` — the robots' outbox messages: how many were made, how many with no link
   (in a dead zone, or anywhere out of mission control's reach), how many mission control
   received, how long they waited, and the return-to-comm trips.
-* ``fixtures`` — every valve and button of the world: its joint at the end of the run
-  (closed / pressed, read from the physics alone), its task, who worked it, when the robot
+* ``fixtures`` — every valve and button of the world: a valve's joint at the end of the run
+  (closed, read from the physics alone; a button springs back, so its press is the arm's
+  joint reading at the time), its task, who worked it, when the robot
   saw its joint verified, the manipulation's time (arm command → joint verified, tool out)
   and when mission control received the result.
 """
@@ -205,7 +206,10 @@ def fixtures_term(rec: RunRecord) -> dict:
         w = worked.get(tid)
         out[key] = {
             "task": tid, "kind": f.kind if f else None,
-            "joint_done": bool(f is not None and f.done(scene.data)),
+            # A button is momentary: its spring returns it once the tool is out, so only
+            # the arm's reading at the press (verified_at_s) shows it; a valve stays shut.
+            "joint_done": (bool(f is not None and f.done(scene.data)) if key.split("/")[1]
+                           == "valve" else None),
             "joint": round(f.position(scene.data), 4) if f else None,
             "goal": round(f.goal, 4) if f else None,
             "able": desk.able.get(key, []),
@@ -217,7 +221,9 @@ def fixtures_term(rec: RunRecord) -> dict:
             "received_at_mc_s": round(res["t"], 2) if res else None,
         }
     n = len(out)
-    return {"fixtures": n, "joint_done": sum(v["joint_done"] for v in out.values()),
+    return {"fixtures": n,
+            "valves_closed_at_end": sum(bool(v["joint_done"]) for v in out.values()),
+            "verified_by_robots": sum(1 for v in out.values() if v["verified_at_s"] is not None),
             "verified_reported": sum(1 for v in out.values() if v["received_at_mc_s"] is not None),
             "by_fixture": out}
 

@@ -23,16 +23,20 @@ if TYPE_CHECKING:
 #: Longest hold at the comm point for the acknowledgements (mission control's link has 5 s
 #: of latency each way in the scenarios, and its queue is shared with the task sync), s.
 HOLD_S = 40.0
+#: m, how close to the comm point counts as there: within 1 m a robot coming from the
+#: dead side stopped in the doorway, short of the link, and held there without one.
+ARRIVE_M = 0.5
 
 
 class ReturnToComm(Behaviour):
-    """Within 1 m of the comm point, hold ``HOLD_S`` (the task closes sooner once sent)."""
+    """Within ``ARRIVE_M`` of the comm point, hold ``HOLD_S`` (the task closes sooner once
+    sent)."""
 
     precise_stop = False
 
     def build(self, task: Task, obs: Observation, config: AgentConfig) -> list[Step]:
         p, _u, _d = approach(task, obs)
-        return [GoTo(xy(p), tol=1.0), Wait(HOLD_S)]
+        return [GoTo(xy(p), tol=ARRIVE_M), Wait(HOLD_S)]
 
 
 register_behaviour("return_to_comm", ReturnToComm, builtin=True)

@@ -37,23 +37,25 @@ floor_plan:
     - {room: pump_room, wall: east, from_m: 1.0, to_m: 6.0, height_m: 0.8, depth_m: 0.4}
   panels:
     # Valves and buttons: at_m along the panel from its wall-start end, height_m of the
-    # centre above the floor (0.75-0.8 m: where both arms' valve tests work them).
+    # centre above the floor (0.75-0.8 m: where both arms' valve tests work them). Each
+    # panel's two fixtures are 1.6 m apart, so two robots can work them side by side (at
+    # 1.2 m apart a Husky at the valve and a Spot at the button collided, seed 3).
     - name: hall_panel
       room: reactor_hall
       wall: north
       at_m: 4.0
-      width_m: 1.2
+      width_m: 2.4
       valves:
-        - {name: coolant, kind: handwheel, at_m: 0.35, height_m: 0.8, turns: 4, torque_nm: 6.0}  # 1/2" gate valve: UR10 only
-        - {name: scram, kind: button, at_m: 0.9, height_m: 0.8}
+        - {name: coolant, kind: handwheel, at_m: 0.4, height_m: 0.8, turns: 4, torque_nm: 6.0}  # 1/2" gate valve: UR10 only
+        - {name: scram, kind: button, at_m: 2.0, height_m: 0.75}
     - name: pump_panel
       room: pump_room
       wall: south
       at_m: 3.0
-      width_m: 1.0
+      width_m: 2.4
       valves:
-        - {name: drain, kind: handwheel, at_m: 0.3, height_m: 0.75, turns: 2, torque_nm: 2.0}  # instrument valve: either arm
-        - {name: pump_stop, kind: button, at_m: 0.75, height_m: 0.75}
+        - {name: drain, kind: handwheel, at_m: 0.4, height_m: 0.75, turns: 2, torque_nm: 2.0}  # instrument valve: either arm
+        - {name: pump_stop, kind: button, at_m: 2.0, height_m: 0.75}
   ramps:
     - {x: 12.0, y: 2.0, axis: y, length_m: 3.6, width_m: 0.4, height_m: 0.04}   # cable ramp across the corridor
   sources:

@@ -7,6 +7,7 @@ import json
 import math
 
 import numpy as np
+import pytest
 
 from autonomy.agent import AgentConfig, Observation, RobotAgent
 from autonomy.codec import Codec, MsgType
@@ -36,8 +37,23 @@ def test_the_map_keeps_the_mean_reading_per_cell_and_finds_the_nearest_good_one(
     assert m.nearest_good(14.0, 10.0, 0.3) == (12.5, 3.5)  # straight line
     # By path cost: the wall between here and (12.5, 3.5) makes it the farther one.
     far = lambda s, g: np.where(g[:, 1] < 5, np.inf, np.hypot(g[:, 0] - s[0], g[:, 1] - s[1]))  # noqa: E731
-    assert m.nearest_good(14.0, 10.0, 0.3, far) == (2.5, 10.5)
+    # The comm point is where in the cell the link was good (quality-weighted readings).
+    assert m.nearest_good(14.0, 10.0, 0.3, far) == pytest.approx(
+        ((0.8 * 2.2 + 0.6 * 2.7) / 1.4, (0.8 * 10.4 + 0.6 * 10.9) / 1.4))
     assert m.nearest_good(14.0, 10.0, 0.95) is None
+
+
+def test_a_cell_across_a_doorway_sends_the_robot_to_its_covered_side() -> None:
+    # Cell [7, 8) x [1, 2): readings at x < 7.4 inside the covered room, good; at x > 7.6,
+    # in the doorway, none. Its mean is still good; its centre (7.5) is in the doorway.
+    m = ConnectivityMap((0, 0, 20, 20), 1.0)
+    for x in (7.1, 7.2, 7.3):
+        m.record(x, 1.5, 0.9)
+    for x in (7.7, 7.9):
+        m.record(x, 1.5, 0.0)
+    assert m.quality_at(7.5, 1.5) > 0.3
+    x, y = m.nearest_good(12.0, 1.5, 0.3)
+    assert x == pytest.approx(7.2) and y == pytest.approx(1.5)
 
 
 def test_the_outbox_resends_until_acknowledged_and_never_drops() -> None:

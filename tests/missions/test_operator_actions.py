@@ -44,5 +44,5 @@ def test_an_operator_assignment_is_honoured_in_the_mission(tmp_path) -> None:
         "indoor.drain_s=0"])
     s = run_scenario(scn, RunOptions(duration_s=150.0, record=False, out_dir=tmp_path))
     fx = s["fixtures"]["by_fixture"]["pump_panel/button/pump_stop"]
-    assert fx["by"] == "spot" and fx["joint_done"], json.dumps(fx)
+    assert fx["by"] == "spot" and fx["verified_at_s"] is not None, json.dumps(fx)
     assert fx["assigned_to"] == "spot"

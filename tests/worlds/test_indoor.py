@@ -96,11 +96,11 @@ def test_mujoco_and_the_lidar_see_the_walls_and_the_map_marks_them() -> None:
     ("floor_plan.rooms[1].y=6.0", "floor_plan: rooms[1] 'vault' overlaps rooms[0] 'entry'"),
     ("floor_plan.doorways[0].x=6.0", "floor_plan: doorways[0]: (6.0, 2.0) is not on a wall"),
     ("floor_plan.panels[0].at_m=15.6", "floor_plan: panels[0]: "),
-    ("floor_plan.panels[0].valves=[{name: v1, at_m: 2.0}]",
+    ("floor_plan.panels[0].valves=[{name: v1, at_m: 2.35}]",
      "floor_plan: panels[0].valves[0] 'v1': outside its panel"),
     ("floor_plan.panels[0].valves[0].at_m=0.05",  # the rim would stick out past the edge
      "floor_plan: panels[0].valves[0] 'coolant': outside its panel"),
-    ("floor_plan.panels[0].valves[1].at_m=0.45",
+    ("floor_plan.panels[0].valves[1].at_m=0.5",
      "floor_plan: panels[0]: panel 'hall_panel': 'coolant' and 'scram' overlap"),
     ("floor_plan.panels[1].valves[1].torque_nm=3",
      "floor_plan: panels[1].valves[1] 'pump_stop': a button has no turns or torque_nm"),
@@ -130,9 +130,9 @@ def test_the_panels_valves_and_buttons_are_in_physics_where_the_tasks_say() -> N
                              "pump_panel/button/pump_stop", "pump_panel/valve/drain"]
     coolant = spots["hall_panel/valve/coolant"]
     # The hall panel: on the reactor hall's north wall (y = 14), 4 m from its west end
-    # (x = 8), 1.2 m wide; the valve 0.35 m from the panel's west edge, its wheel 8 cm out
+    # (x = 8), 2.4 m wide; the valve 0.4 m from the panel's west edge, its wheel 8 cm out
     # of the plate on the cabinet's face (wall half-thickness 0.15 + depth 0.25).
-    assert (coolant.x, coolant.y) == pytest.approx((8.0 + 4.0 - 0.6 + 0.35, 14.0 - 0.4 - 0.08))
+    assert (coolant.x, coolant.y) == pytest.approx((8.0 + 4.0 - 1.2 + 0.4, 14.0 - 0.4 - 0.08))
     assert coolant.normal == pytest.approx(-math.pi / 2)  # it faces south, into the hall
     assert (coolant.turns, coolant.torque) == (4.0, 6.0)
     assert spots["pump_panel/valve/drain"].torque == 2.0
