@@ -22,6 +22,8 @@ from missions.scenario import ScenarioError, load_scenario
      "operators.actions[0].drive.vx: expected a value less than or equal to 1.5"),
     ("operators.actions=[{at_s: -1, assign: {task: mc:1, robot: spot}}]",
      "operators.actions[0].at_s: expected a value greater than or equal to 0"),
+    ("operators.actions=[{at_s: .inf, assign: {task: mc:1, robot: spot}}]",
+     "operators.actions[0].at_s: expected a finite number"),
 ])
 def test_bad_operator_actions_fail_with_one_line_naming_the_field(override: str, message: str
                                                                   ) -> None:

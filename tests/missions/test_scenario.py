@@ -109,7 +109,8 @@ def test_every_float_field_rejects_inf():
             elif float in getattr(ann, "__args__", (ann,)):
                 yield f"{prefix}{name}"
 
-    fields = [f for f in floats(sc.Scenario) if not f.startswith(("team.", "faults.", "comms.blackouts.", "mission.swaps."))]
+    fields = [f for f in floats(sc.Scenario) if not f.startswith(
+        ("team.", "faults.", "comms.blackouts.", "mission.swaps.", "operators.actions."))]
     assert "duration_s" in fields and "comms.robots.loss" in fields and len(fields) > 20
     for f in fields:
         with pytest.raises(ScenarioError, match=rf"{re.escape(f)}: expected a finite number"):
