@@ -25,6 +25,7 @@ No MuJoCo, no Rerun, no wall clock: the same agent can drive a real robot.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
@@ -51,6 +52,7 @@ from autonomy.mapping import GridMap, GridSpec, MapConfig
 from autonomy.mapshare import MapShare
 from autonomy.messages import (
     AgentReport,
+    ArmPose,
     Candidates,
     Closeup,
     Command,
@@ -345,6 +347,8 @@ class RobotAgent:
         self._held_planner = None
         #: The mission's end (:meth:`end_mission`): only the trip to send what waits.
         self._ending = False
+        #: A fixture task was cut short: the next command stows the arm.
+        self._stow_arm = False
         self._discs: dict[tuple[int, float], np.ndarray] = {}
         self._now = 0.0
         #: How much of each append-only log the reports have handed on already.
@@ -547,11 +551,22 @@ class RobotAgent:
             self.navigator.use_follower(precise=behaviour.precise_stop)
             self._event(obs.now, "start", f"{self.id} starts {task.kind} {task.id}")
         if self._exec is None:
-            return Command()
+            return self._stowing(Command())
         if obs.results and self._exec.task.kind == "rock_analysis":
             self.closeups += [Closeup(obs.now, self._exec.task.id, r.data) for r in obs.results.values()
                               if isinstance(r, ImageResult) and r.data]
-        return self._exec.step(obs)
+        return self._stowing(self._exec.step(obs))
+
+    def _stowing(self, cmd: Command) -> Command:
+        """After a fixture task was cut short (given up, replanned) with the arm out, the
+        next command stows it: Spot braces its legs and ignores velocity goals while its
+        arm is out, so an arm left at the panel held it there ("stuck", seed 3)."""
+        if not self._stow_arm:
+            return cmd
+        self._stow_arm = False
+        if cmd.arm is not None:
+            return cmd
+        return dataclasses.replace(cmd, arm=ArmPose("stowed"))
 
     def _teleoperated(self, obs: Observation) -> Command | None:
         """The operator drives (levels of autonomy): the robot's task is released and its
@@ -590,8 +605,8 @@ class RobotAgent:
             ok = self.own.spec.contains_cell(iy, ix)
             if not ok.all() or self.own.obstacle[iy[ok], ix[ok]].any():
                 vx = vy = 0.0  # assisted: it will not drive the robot into what it sees
-        return Command(vx, vy, max(-self.config.top_yaw_rate, min(self.config.top_yaw_rate,
-                                                                   tp["wz"])))
+        return self._stowing(Command(vx, vy, max(-self.config.top_yaw_rate,
+                                                 min(self.config.top_yaw_rate, tp["wz"]))))
 
     def _indoor_sensors(self, obs: Observation) -> None:
         """The radio's link reading into the connectivity map and the outbox out while the
@@ -658,6 +673,9 @@ class RobotAgent:
         if ex.work_t0 is not None:
             self.executions.append((ex.task.id, ex.work_t0, now))
         self._event(now, "abort", f"{self.id} stops {ex.task.kind} {ex.task.id}: {why}")
+        # Only the fixture work leaves the arm out mid-task in a way that blocks the body
+        # (other kinds keep their own arm handling: ESRIC unchanged).
+        self._stow_arm = self._stow_arm or (self.config.arm and ex.task.kind in ("valve", "button"))
         self._exec = None
         self.navigator.reset()
 

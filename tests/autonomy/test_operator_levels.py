@@ -137,3 +137,34 @@ def test_a_drive_action_streams_velocity_goals_until_its_end() -> None:
     assert [g["sent"] for g in goals] == [10.0, 11.0, 12.0, 13.0]  # once a second
     assert all(g["vx"] == 0.3 and g["until"] == 13.5 for g in goals)
     assert any("released anymal" in s for s in mc.lines)
+
+
+def test_a_fixture_task_cut_short_stows_the_arm_so_the_body_can_move() -> None:
+    # Spot braces and ignores velocity goals while its arm is out: a press cut short (here
+    # the operator takes over) must not leave the arm at the panel.
+    net = SimNetwork(np.random.default_rng(0), LinkParams(latency_s=0.0, bandwidth_Bps=1e6),
+                     LinkParams(latency_s=0.0, bandwidth_Bps=1e6))
+    cfg = AgentConfig("spot", top_speed=1.0, top_yaw_rate=1.0, type_values={"button": 40.0},
+                      weights=Weights(), base=(1.0, 1.0), arena=ARENA, map_bounds=(0, 0, 20, 20),
+                      explorer=False, detect_rocks=False, task_sources=(), arm=True,
+                      behaviours={"button": "press_button"}, kind="spot_arm")
+    a = RobotAgent(cfg, net.add_node("spot", (2.0, 10.0)))
+    _see(a, 0.0, 2.0, 10.0)
+    a.node.create_task("button", (5.0, 10.0), {"normal": math.pi, "proud": 0.02}, 10.0)
+    x, y, yaw, t, dt = 2.0, 10.0, 0.0, 0.25, 0.25
+    poses = []
+    for _ in range(200):
+        cmd = a.decide(Observation(t, x, y, yaw, arm_reached=False))
+        poses.append(cmd.arm.pose if cmd.arm is not None else None)
+        if poses[-1] == "press_button":
+            break
+        yaw += cmd.wz * dt
+        x += (cmd.vx * math.cos(yaw) - cmd.vy * math.sin(yaw)) * dt
+        y += (cmd.vx * math.sin(yaw) + cmd.vy * math.cos(yaw)) * dt
+        t += dt
+    assert poses[-1] == "press_button"  # at the panel, pressing
+    _teleop(a, 0.0, 0.3, until=t + 5.0)
+    a.perceive(Observation(t, x, y, yaw))
+    cmd = a.decide(Observation(t + dt, x, y, yaw))
+    assert cmd.arm is not None and cmd.arm.pose == "stowed" and cmd.wz == 0.3
+    assert a.decide(Observation(t + 2 * dt, x, y, yaw)).arm is None  # once is enough
