@@ -690,6 +690,12 @@ class RobotAgent:
         return len(self.comms.outbox.msgs) if self.comms is not None else 0
 
     @property
+    def outbox_seqs(self) -> list[int]:
+        """Sequence numbers of the messages not yet acknowledged (empty outside indoor
+        missions): some may have reached mission control while the ack is on its way."""
+        return sorted(self.comms.outbox.msgs) if self.comms is not None else []
+
+    @property
     def executing_task_id(self) -> str | None:
         """The task the robot is working at (arrived and busy), or None."""
         ex = self._exec

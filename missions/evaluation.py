@@ -105,6 +105,9 @@ class RunRecord:
     #: When the first scheduled fault struck (None: none did); area shares are also
     #: reported for what was mapped after it (who took over the work).
     first_fault_s: float | None = None
+    #: Indoor missions: each live robot's unacknowledged outbox messages at the end, by
+    #: sequence number (None: not read, e.g. agents in their own processes).
+    outbox_left: dict[str, list[int]] | None = None
 
     @cached_property
     def reliability(self) -> dict:

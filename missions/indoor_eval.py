@@ -134,6 +134,17 @@ def _queued_at_end(rec: RunRecord) -> int | None:
     return None
 
 
+def _lost(missing: list[tuple[str, int]], queued: int | None,
+          left: dict[str, list[int]] | None) -> int | None:
+    """Messages neither received nor still in their robot's outbox. By identity where the
+    outboxes were read (a message received while its ack is on its way is in both), else
+    by count."""
+    if left is not None:
+        held = {(name, seq) for name, seqs in left.items() for seq in seqs}
+        return sum(1 for k in missing if k not in held)
+    return None if queued is None else len(missing) - queued
+
+
 def dead_zones_term(rec: RunRecord) -> dict:
     """Messages made without a link, their fate, their waits; return-to-comm trips."""
     made: dict[tuple[str, int], tuple[float, bool, str]] = {}
@@ -162,7 +173,7 @@ def dead_zones_term(rec: RunRecord) -> dict:
         "messages": len(made),
         # Nothing is dropped: an outbox keeps a message until mission control acknowledges
         # it. "lost" counts those neither received nor still queued (must be 0).
-        "lost": None if queued is None else len(missing) - queued,
+        "lost": _lost(missing, queued, rec.outbox_left),
         "queued_at_end": queued,
         "drain_s": drain_s,
         "drain_log": [text for _t, text in drain],

@@ -173,6 +173,8 @@ class Mission:
         self._mc_created_seen = 0
         self._obs: dict = {}
         self.diverged: dict | None = None
+        #: Indoor missions: each live robot's unacknowledged outbox messages at the end.
+        self.outbox_left: dict[str, list[int]] | None = None
         self.quiesce_s: float | None = None
         self.rec: Recorder | None = None
         self.recording: RecordingContext | None = None
@@ -613,6 +615,7 @@ class Mission:
             return
         t0 = self.runner.time
         if ind.drain_s <= 0:
+            self.outbox_left = {r.name: r.agent.outbox_seqs for r in self.robots if r.alive}
             self._log(t0, "drain", "mission end, no drain: still queued " + ", ".join(
                 f"{r.name} {r.agent.outbox_waiting}" for r in self.robots if r.alive))
             return
@@ -625,6 +628,7 @@ class Mission:
                 break
             self.runner.run(min(slice_s, t0 + ind.drain_s - self.runner.time))
         left = {r.name: r.agent.outbox_waiting for r in self.robots if r.alive}
+        self.outbox_left = {r.name: r.agent.outbox_seqs for r in self.robots if r.alive}
         self._log(self.runner.time, "drain", f"drain ended after {self.runner.time - t0:.1f} s; "
                   "still queued " + ", ".join(f"{k} {v}" for k, v in left.items()))
 
@@ -677,6 +681,7 @@ class Mission:
             effort=self.effort,
             events=self.events,
             first_fault_s=min((f["at_s"] for f in self.faults.history), default=None),
+            outbox_left=self.outbox_left,
         )
         terms = evaluate(record, list(scn.mission.evaluation))
         return {

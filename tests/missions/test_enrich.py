@@ -51,3 +51,15 @@ def test_a_short_enrich_run_maps_counts_and_keeps_every_message(tmp_path) -> Non
     # The mission's end brought them back (drain): nothing lost, nothing left queued.
     assert dz["lost"] == 0 and dz["queued_at_end"] == 0 and dz["undelivered_at_end"] == 0
     assert s["reliability"]["lost"] == 0 and s["reliability"]["unexpected"] == 0
+
+
+def test_lost_counts_messages_by_identity_not_by_totals() -> None:
+    """A message mission control received while its ack was still on the way is in both the
+    receipts and the outbox: counted by totals it read as "lost −1" (seed 1 read −2)."""
+    from missions.indoor_eval import _lost
+
+    missing = [("spot", 4), ("anymal", 2)]  # made, not received
+    left = {"spot": [3, 4], "anymal": [2], "husky": []}  # spot 3 was received, ack pending
+    assert _lost(missing, 3, left) == 0
+    assert _lost(missing, 3, None) == -1  # the old count, kept where outboxes are not read
+    assert _lost([("spot", 4), ("husky", 9)], 2, left) == 1  # husky 9: gone from both
