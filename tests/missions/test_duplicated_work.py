@@ -110,6 +110,7 @@ def test_robots_term_reports_time_and_area_per_metre():
     for s in rec.sims:
         s.kind, s.battery_min, s.falls, s.recoveries, s.down_s = "x", 1.0, 0, 0, 0.0
         s.battery, s.health = SimpleNamespace(charge=1.0), SimpleNamespace(health=1.0)
+        s.health_min, s.healthy_s, s.health_time_s = 1.0, 0.0, 0.0
     rec.coverage.first_seen[:, :] = 0  # spot saw all 4 cells of 1 m² first
     tr.tick(0.0, "spot", 0.0, Command(), None)
     tr.finish(2.0, {"spot": 4.0, "anymal": 0.0})
@@ -117,3 +118,4 @@ def test_robots_term_reports_time_and_area_per_metre():
     assert r["spot"]["new_area_m2"] == 4.0 and r["spot"]["new_m2_per_m"] == 1.0
     assert r["anymal"]["new_m2_per_m"] is None
     assert r["spot"]["time_s"]["replanning"] == 2.0
+    assert r["spot"]["healthy_fraction"] is None  # never scored (it never moved)
