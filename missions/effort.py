@@ -20,7 +20,8 @@ from dataclasses import dataclass, field
 
 from autonomy.messages import Command, Event
 
-#: A commanded speed at or above this share of the top speed is "near top speed".
+#: A commanded speed at or above this share of the top speed is "near top speed" (the top
+#: speed the robot's autonomy allows itself: the mission passes the kind's top less its margin).
 FAST_SHARE = 0.8
 #: Below this share of the top speed the robot is standing (not walking).
 STILL_SHARE = 0.05

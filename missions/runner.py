@@ -161,7 +161,11 @@ class Mission:
         self.sensing = SensingCounts()
         self._build_robots()
         # Where each robot's time goes (read-only: fed what the loop already has).
-        self.effort = EffortTracker({r.name: r.sim.caps.top_speed for r in self.robots})
+        # "Near top speed" is near the speed the autonomy allows itself (the kind's top
+        # speed less its margin): against the kind's own top, Spot at its commanded maximum
+        # (0.85 of it) counted as "slowed".
+        self.effort = EffortTracker({r.name: r.sim.caps.speed_margin * r.sim.caps.top_speed
+                                     for r in self.robots})
         self._build_mission_control()
         self._build_intruders()
         self.checker = InvariantChecker(set(self.keys_ids), workers={r.name for r in scn.team})
