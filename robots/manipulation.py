@@ -310,9 +310,9 @@ class FixtureWork:
 
 class FixtureWorkArm:
     """What an arm that runs :class:`FixtureWork` shares (the UR10's and the Spot Arm's
-    controllers): interrupting work under way (the tool comes out first) and the tool
-    tip's world pose. Needs ``_work``, ``_retreat``, ``_retreat_started`` and ``_tip`` (the
-    tool site's id) on the instance."""
+    controllers): their work and move state, interrupting work under way (the tool comes
+    out first) and the tool tip's world pose. Needs the attributes declared below on the
+    instance (``_tip`` is the tool site's id)."""
 
     _work: FixtureWork | None
     _retreat: FixtureWork | None
@@ -321,6 +321,30 @@ class FixtureWorkArm:
     _pending: tuple | None
     _reached: bool
     _failure: str | None
+    _moving: bool
+    _goal_stowed: bool
+
+    @property
+    def work(self) -> FixtureWork | None:
+        """The valve or button work under way or last finished, or None."""
+        return self._work
+
+    @property
+    def failure(self) -> str | None:
+        """Why the last fixture work (or move) failed (one line), or None."""
+        if self._work is not None and self._work.failure is not None:
+            return self._work.failure
+        return self._failure
+
+    @property
+    def moving(self) -> bool:
+        """Whether a planned move is still running."""
+        return self._moving
+
+    @property
+    def stowed(self) -> bool:
+        """Whether the arm holds the stowed pose (goal stowed, move finished)."""
+        return self._goal_stowed and not self._moving and self._pending is None
 
     def _command(self, pending: tuple) -> None:
         """Take a new command (solved on the next step): not reached, no failure, and work

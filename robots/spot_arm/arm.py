@@ -143,28 +143,6 @@ class SpotArmController(FixtureWorkArm):
             return self._work.ok
         return self._reached and self._failure is None and self._pending is None
 
-    @property
-    def stowed(self) -> bool:
-        """Whether the arm holds the stowed pose (goal stowed, move finished)."""
-        return self._goal_stowed and not self._moving and self._pending is None
-
-    @property
-    def moving(self) -> bool:
-        """Whether a planned move is running."""
-        return self._moving
-
-    @property
-    def work(self) -> FixtureWork | None:
-        """The valve or button work under way or last finished, or None."""
-        return self._work
-
-    @property
-    def failure(self) -> str | None:
-        """Why the last fixture work failed (one line), or None."""
-        if self._work is not None and self._work.failure is not None:
-            return self._work.failure
-        return self._failure
-
     def joints(self, data: mujoco.MjData) -> np.ndarray:
         """Current joint angles."""
         return data.qpos[self._qadr].copy()
@@ -175,7 +153,6 @@ class SpotArmController(FixtureWorkArm):
         t[:3, :3] = data.xmat[self._base].reshape(3, 3)
         t[:3, 3] = data.xpos[self._base]
         return t
-
 
     def _filter_base(self, data: mujoco.MjData, dt: float) -> None:
         """Low-pass the arm base's world pose that the IK aims from.

@@ -410,28 +410,6 @@ class ArmController(FixtureWorkArm):
         return self._reached and self._failure is None
 
     @property
-    def work(self) -> FixtureWork | None:
-        """The valve or button work under way or last finished, or None."""
-        return self._work
-
-    @property
-    def failure(self) -> str | None:
-        """Why the last valve / button work failed (one line), or None."""
-        if self._work is not None and self._work.failure is not None:
-            return self._work.failure
-        return self._failure
-
-    @property
-    def moving(self) -> bool:
-        """Whether a planned move is still running."""
-        return self._moving
-
-    @property
-    def stowed(self) -> bool:
-        """Whether the arm is holding the stowed pose (goal stowed, move finished)."""
-        return self._goal_stowed and not self._moving and self._pending is None
-
-    @property
     def exact(self) -> bool:
         """Whether the last pose goal had an exact IK solution (False: out of reach)."""
         return self._exact
