@@ -154,6 +154,19 @@ ESRIC_MIX = {"exploration": (38, 4.0), "rock_candidate": (14, 8.0),
 ARENA_M = 50.0
 
 
+def _bench_config(robots: list[RobotSpec], tasks: list[TaskSpec], planner: str,
+                  planner_kwargs: dict[str, Any] | None, seed: int, blackouts: bool,
+                  node: NodeConfig | None) -> HarnessConfig:
+    """The benches' harness: a 50 kB/s, 0.1 s link, with 60 s on / 60 s off blackouts if
+    asked, and a 3000 s cap."""
+    link = LinkParams(latency_s=0.1, bandwidth_Bps=50_000.0)
+    if blackouts:
+        link = LinkParams(latency_s=0.1, bandwidth_Bps=50_000.0,
+                          blackouts=periodic_blackouts(60.0, 60.0, 4000.0))
+    return HarnessConfig(robots, tasks, planner, dict(planner_kwargs or {}), seed=seed,
+                         robot_link=link, max_time_s=3000.0, node=node or NodeConfig())
+
+
 def esric_scenario(seed: int, planner: str = "paper", blackouts: bool = False,
                    planner_kwargs: dict[str, Any] | None = None,
                    node: NodeConfig | None = None) -> HarnessConfig:
@@ -171,12 +184,7 @@ def esric_scenario(seed: int, planner: str = "paper", blackouts: bool = False,
     order = rng.permutation(len(tasks))  # creation order must not encode the kind
     tasks = [tasks[i] for i in order]
     robots = [RobotSpec(r, v, dict(caps), (0.0, 0.0)) for r, v, caps in ESRIC_TEAM]
-    link = LinkParams(latency_s=0.1, bandwidth_Bps=50_000.0)
-    if blackouts:
-        link = LinkParams(latency_s=0.1, bandwidth_Bps=50_000.0,
-                          blackouts=periodic_blackouts(60.0, 60.0, 4000.0))
-    return HarnessConfig(robots, tasks, planner, dict(planner_kwargs or {}), seed=seed,
-                         robot_link=link, max_time_s=3000.0, node=node or NodeConfig())
+    return _bench_config(robots, tasks, planner, planner_kwargs, seed, blackouts, node)
 
 
 def _one(args: tuple[int, str, bool, dict[str, Any]]) -> tuple[str, bool, int, dict[str, Any]]:
@@ -323,12 +331,7 @@ def coord_scenario(seed: int, case: str = "base", planner: str = "paper",
     starts = [(0.0, 0.0)] * n if case == "base" else [
         (float(x), float(y)) for x, y in rng.uniform(-half, half, size=(n, 2))]
     robots = [RobotSpec(r, v, dict(caps), s) for (r, v, caps), s in zip(team, starts, strict=True)]
-    link = LinkParams(latency_s=0.1, bandwidth_Bps=50_000.0)
-    if blackouts:
-        link = LinkParams(latency_s=0.1, bandwidth_Bps=50_000.0,
-                          blackouts=periodic_blackouts(60.0, 60.0, 4000.0))
-    return HarnessConfig(robots, tasks, planner, dict(planner_kwargs or {}), seed=seed,
-                         robot_link=link, max_time_s=3000.0, node=node or NodeConfig())
+    return _bench_config(robots, tasks, planner, planner_kwargs, seed, blackouts, node)
 
 
 # ---- lower bounds
