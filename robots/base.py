@@ -59,6 +59,8 @@ class Capabilities:
         role: Short role text for tables and docs, e.g. ``"fast explorer"``.
         speed_margin: Fraction of ``top_speed`` the autonomy commands, in (0, 1].
         yaw_margin: Fraction of ``top_yaw_rate`` the autonomy commands, in (0, 1].
+        valve_torque_nm: The stiffest valve (running torque, N m) its arm is trusted to
+            close, the figure its valve tests measured; 0: no arm that turns valves.
     """
 
     kind: str
@@ -79,6 +81,7 @@ class Capabilities:
     role: str = ""
     speed_margin: float = 1.0
     yaw_margin: float = 0.6
+    valve_torque_nm: float = 0.0
 
     @property
     def endurance_s(self) -> float:

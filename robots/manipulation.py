@@ -384,13 +384,10 @@ class FixtureWorkArm:
 def valve_torque_limit(kind: str) -> float:
     """The stiffest valve (running torque, N m) a robot kind's arm is trusted to close.
 
-    From the arms' constants (the figures measured in their valve tests); 0 for a kind
-    without an arm that turns valves. Mission control sizes valve tasks to the team with it.
+    Each kind declares it with its capabilities (``Capabilities.valve_torque_nm``, the
+    figure its valve tests measured); 0 for a kind without an arm that turns valves.
+    Mission control sizes valve tasks to the team with it.
     """
-    if kind == "spot_arm":
-        from robots.spot_arm.constants import VALVE_TORQUE_MAX
-        return VALVE_TORQUE_MAX
-    if kind == "husky":
-        from robots.ur10.constants import VALVE_TORQUE_MAX
-        return VALVE_TORQUE_MAX
-    return 0.0
+    from robots import registry
+
+    return registry.capabilities(kind).valve_torque_nm

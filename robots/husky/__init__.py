@@ -18,6 +18,7 @@ from robots.husky.skid_steer import (
     SkidSteerGains,
     make_controller,
 )
+from robots.ur10.constants import VALVE_TORQUE_MAX as _UR10_VALVE_TORQUE_MAX
 
 CAPABILITIES = Capabilities(
     kind="husky",
@@ -34,6 +35,7 @@ CAPABILITIES = Capabilities(
     camera=SensorMount(pos=_C.CAMERA_POS, pitch=_C.CAMERA_PITCH),
     stand_height=_C.STAND_HEIGHT,
     legged=False,
+    valve_torque_nm=_UR10_VALVE_TORQUE_MAX,
     extras={"arm_power_typical_w": 350.0, "arm_reach_m": 1.3, "mass_kg": _C.MASS + _C.ARM_MASS},
     arm=True,
     damage_actuators=("wheel_f",),  # the front wheels

@@ -103,9 +103,10 @@ CAPABILITIES = Capabilities(
     camera=SensorMount(SPOT.CAMERA_POS, SPOT.CAMERA_PITCH),
     stand_height=SPOT.STAND_HEIGHT,
     legged=True,
+    valve_torque_nm=VALVE_TORQUE_MAX,
     extras={"mass_kg": SPOT.TOTAL_MASS + MASS, "max_step_height_m": 0.3,
             "arm_reach_m": REACH, "arm_dof": float(DOF), "arm_mass_kg": MASS,
-            "arm_payload_kg": PAYLOAD_LIFT, "valve_torque_max_nm": VALVE_TORQUE_MAX},
+            "arm_payload_kg": PAYLOAD_LIFT},
     # The arm is there (behaviours keep their arm steps), but not the instruments: the
     # task kinds leave out rock and ground analysis.
     arm=True,
