@@ -34,18 +34,55 @@ from missions.robot_sim import RobotSim
 GRID_CHECKPOINT_S = 35 * 60.0
 
 
+def unseeable_cells(world: Any, spec: GridSpec, sensor_height_m: float) -> np.ndarray:
+    """(ny, nx) bool: ground no robot's lidar can observe — under a structure whose roof
+    stands higher above the ground than ``sensor_height_m``.
+
+    The elevation map marks a cell observed once a beam ends in it; from the ground a
+    lidar sees a structure's walls but never a roof above it (ESRIC's habitat is 2.2 m
+    tall, its lander 1.2 m, the lidars sit at 0.5-0.8 m), so those cells can be mapped only
+    where a wall hit happens to fall in them. Rocks are not structures: their tops are in
+    view. Cells are tested by their centres, as :meth:`GridSpec.polygon_mask` does.
+    """
+    ny, nx = spec.shape
+    r = spec.resolution
+    xs = spec.origin[0] + (np.arange(nx) + 0.5) * r
+    ys = spec.origin[1] + (np.arange(ny) + 0.5) * r
+    x, y = np.meshgrid(xs, ys)
+    hidden = np.zeros(spec.shape, dtype=bool)
+    for st in getattr(world, "structures", ()):
+        ground = float(world.terrain.height_at(st.center[0], st.center[1]))
+        if st.center[2] + st.half_size[2] - ground <= sensor_height_m:
+            continue  # a low box: its top is in view
+        c, sn = np.cos(st.yaw), np.sin(st.yaw)
+        dx, dy = x - st.center[0], y - st.center[1]
+        u, v = c * dx + sn * dy, -sn * dx + c * dy
+        hidden |= (np.abs(u) < st.half_size[0]) & (np.abs(v) < st.half_size[1])
+    return hidden
+
+
 class CoverageTracker:
     """Coverage of the arena over time, who saw each cell first, explorer overlap.
+
+    Beside the coverage of the whole arena (the figure regressed since the first release)
+    it keeps the coverage of its *observable* part — the arena less ``hidden`` cells no
+    robot can observe (:func:`unseeable_cells`) — the figure set against the sweep bound.
 
     Args:
         spec: The map grid.
         arena: The mission area polygon.
+        hidden: (ny, nx) bool cells no robot can observe (None: none).
     """
 
-    def __init__(self, spec: GridSpec, arena: np.ndarray) -> None:
+    def __init__(self, spec: GridSpec, arena: np.ndarray, hidden: np.ndarray | None = None) -> None:
         self.spec = spec
         self.arena = arena
         self.arena_mask = spec.polygon_mask(arena)
+        #: The arena cells a robot can observe.
+        self.observable = self.arena_mask & ~hidden if hidden is not None else self.arena_mask
+        self._n_observable = max(int(self.observable.sum()), 1)
+        #: Coverage of the observable arena over time.
+        self.curve_observable: list[tuple[float, float]] = [(0.0, 0.0)]
         self.first_seen = np.full(spec.shape, -1, np.int8)
         #: Sim time each cell was first seen (NaN: not yet).
         self.first_seen_t = np.full(spec.shape, np.nan, np.float32)
@@ -61,6 +98,9 @@ class CoverageTracker:
             self.first_seen_t[new] = t
         cov = coverage_fraction(masks, self.arena, self.spec)
         self.curve.append((round(t, 2), round(float(cov), 5)))
+        if masks:
+            seen = np.logical_or.reduce(masks) & self.observable
+            self.curve_observable.append((round(t, 2), round(int(seen.sum()) / self._n_observable, 5)))
         if self.overlap_at_t99 is None and cov >= 0.99:
             self.overlap_at_t99 = self.overlap(masks, explorers)
         return cov
@@ -208,6 +248,12 @@ def coverage_term(rec: RunRecord) -> dict:
     bound = sweep_bound_s(area, [rec.mapping_range] * len(explorers),
                           [s.caps.top_speed for s in explorers])
     t99 = time_to_fraction(curve, 0.99)
+    # The same against the observable arena (roofs out of every lidar's sight left out).
+    obs_m2 = float(cov.observable.sum()) * float(cov.spec.resolution) ** 2
+    hidden_m2 = float((cov.arena_mask & ~cov.observable).sum()) * float(cov.spec.resolution) ** 2
+    bound_obs = sweep_bound_s(max(area - hidden_m2, 0.0), [rec.mapping_range] * len(explorers),
+                              [s.caps.top_speed for s in explorers])
+    t99_obs = time_to_fraction(cov.curve_observable, 0.99)
     return {
         "area_m2": round(area, 1),
         "final": curve[-1][1],
@@ -217,6 +263,15 @@ def coverage_term(rec: RunRecord) -> dict:
         "t99_s": t99,
         "sweep_bound_s": round(bound, 1),
         "t99_over_sweep_bound": round(t99 / bound, 2) if t99 else None,
+        "observable": {
+            "area_m2": round(obs_m2, 1),
+            "hidden_m2": round(hidden_m2, 1),
+            "final": cov.curve_observable[-1][1],
+            "t90_s": time_to_fraction(cov.curve_observable, 0.90),
+            "t99_s": t99_obs,
+            "sweep_bound_s": round(bound_obs, 1),
+            "t99_over_sweep_bound": round(t99_obs / bound_obs, 2) if t99_obs else None,
+        },
         "mapping_range_m": rec.mapping_range,
         # At 99 % coverage (at the end if never reached): seen by ≥ 2 explorers.
         "explorer_overlap": (cov.overlap_at_t99 if cov.overlap_at_t99 is not None

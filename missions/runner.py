@@ -51,7 +51,7 @@ from autonomy.tasks import Stage
 from missions import build
 from missions.control import MissionControl, make_mc_source, mc_source_names
 from missions.effort import EffortTracker
-from missions.evaluation import CoverageTracker, RunRecord, evaluate
+from missions.evaluation import CoverageTracker, RunRecord, evaluate, unseeable_cells
 from missions.invariants import InvariantChecker
 from missions.ledger import AgentLedger
 from missions.operators import OperatorActions, OperatorDesk
@@ -66,6 +66,7 @@ from missions.robot_sim import (  # noqa: F401  (re-exported: tests and docs nam
     SharedCamera,
 )
 from missions.scenario import Scenario, ScenarioError, SwapSpec, check_swap_time
+from robots.registry import capabilities as robot_capabilities
 from sim.faults import FaultInjector
 from sim.instruments import Instruments
 from sim.recorder import Recorder, mission_blueprint
@@ -153,7 +154,10 @@ class Mission:
         self.runner = Runner(self.scene)
         self.events: list[tuple[float, str, str]] = []
         self.spec = build.map_spec(world, scn.mapping.cell_m)
-        self.coverage = CoverageTracker(self.spec, self.arena)
+        lidar_m = max(robot_capabilities(r.kind).stand_height + robot_capabilities(r.kind).lidar.pos[2]
+                      for r in scn.team)
+        self.coverage = CoverageTracker(self.spec, self.arena,
+                                        unseeable_cells(world, self.spec, lidar_m))
         self.science = build.science_config(scn, self.arena)
         self._build_network()
         self.instruments = Instruments(world, stream(scn.seed, "instruments"), scn.science.xrf_noise)
