@@ -243,6 +243,11 @@ def _print_table(s: dict) -> None:
     print(f"coverage {100 * c['final']:.1f} % of {c['area_m2']:.0f} m²; t90 {f(c['t90_s'])} s, "
           f"t95 {f(c['t95_s'])} s, t99 {f(c['t99_s'])} s; sweep bound {c['sweep_bound_s']:.0f} s "
           f"(t99 / bound {f(c['t99_over_sweep_bound'], 2)})")
+    o = c.get("observable")
+    if o and o.get("hidden_m2"):
+        print(f"observable arena {o['area_m2']:.0f} m² ({o['hidden_m2']:.1f} m² under roofs no lidar sees): "
+              f"t99 {f(o['t99_s'])} s, sweep bound {o['sweep_bound_s']:.0f} s "
+              f"(t99 / bound {f(o['t99_over_sweep_bound'], 2)})")
     rows = []
     for name, r in s["robots"].items():
         done = ", ".join(f"{k} {v}" for k, v in sorted(r["tasks_done"].items())) or "-"
@@ -407,6 +412,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
             "runs": runs,
             "t99_s": _stats([r.get("coverage", {}).get("t99_s") for r in runs]),
             "t95_s": _stats([r.get("coverage", {}).get("t95_s") for r in runs]),
+            "t99_observable_s": _stats([r.get("coverage", {}).get("observable", {}).get("t99_s")
+                                        for r in runs]),
+            "t99_observable_over_bound": _stats([r.get("coverage", {}).get("observable", {})
+                                                 .get("t99_over_sweep_bound") for r in runs]),
             "duplicated_work_s": _stats([r.get("tasks", {}).get("duplicated_work_s") for r in runs]),
             "duplicated_walk_m": _stats([r.get("tasks", {}).get("duplicated_walk_m") for r in runs]),
             "duplicated_walk_s": _stats([r.get("tasks", {}).get("duplicated_walk_s") for r in runs]),
@@ -430,10 +439,11 @@ def cmd_compare(args: argparse.Namespace) -> int:
         def g(key, d=d, fmt=".0f"):
             v = d[key]["median"]
             return "-" if v is None else f"{v:{fmt}}"
-        rows.append([p, g("t99_s"), g("t95_s"), g("duplicated_work_s"), g("duplicated_walk_m"),
+        rows.append([p, g("t99_s"), g("t95_s"), g("t99_observable_s"),
+                     g("t99_observable_over_bound", fmt=".2f"), g("duplicated_work_s"), g("duplicated_walk_m"),
                      g("done_twice"), g("explorer_overlap", fmt=".2f"),
                      g("ground_samples"), g("rocks_analysed"), f"{d['t99_s']['reached']}/{len(d['runs'])}"])
-    print(format_table(rows, ["planner", "t99 s", "t95 s", "dup work s", "dup walk m", "done twice",
+    print(format_table(rows, ["planner", "t99 s", "t95 s", "t99 obs s", "obs / bound", "dup work s", "dup walk m", "done twice",
                               "explorer overlap", "ground samples", "rocks analysed",
                               "reached 99 %"]))
     print(f"ratios of median t99: {ratios}\nwrote {out / 'compare.json'}")
