@@ -120,6 +120,7 @@ class AgentConfig:
         map_bounds: (xmin, ymin, xmax, ymax) of the map grid.
         cell: Map cell size, metres.
         mapping_range: Hits beyond this from the sensor are not mapped, metres.
+        max_step: The tallest step its map lets it cross (``Capabilities.max_step_m``), m.
         planner: Planner name.
         depth: Look-ahead depth (paper planner).
         plan_period_s: Planning cycle.
@@ -160,6 +161,7 @@ class AgentConfig:
     map_bounds: tuple[float, float, float, float]
     cell: float = 0.2
     mapping_range: float = 5.0
+    max_step: float = 0.15
     planner: str = "paper"
     depth: int = 3
     plan_period_s: float = 1.0
@@ -252,7 +254,7 @@ def empty_map(cfg: AgentConfig) -> GridMap:
     map, and mission control's team map, live on it)."""
     spec = GridSpec.from_bounds(cfg.map_bounds, cfg.cell)
     return GridMap(spec, MapConfig(resolution=cfg.cell, mapping_range=cfg.mapping_range,
-                                   max_slope_deg=22.0))
+                                   max_slope_deg=22.0, max_step=cfg.max_step))
 
 
 def map_layers(gmap: GridMap) -> MapLayers:

@@ -61,6 +61,9 @@ class Capabilities:
         yaw_margin: Fraction of ``top_yaw_rate`` the autonomy commands, in (0, 1].
         valve_torque_nm: The stiffest valve (running torque, N m) its arm is trusted to
             close, the figure its valve tests measured; 0: no arm that turns valves.
+        max_step_m: The tallest step or rock its own map lets it cross, metres: a wheeled
+            robot's belly sets it (a rock taller than its ground clearance between the
+            wheels high-centres it), a walker's leg lift is well above the default.
     """
 
     kind: str
@@ -82,6 +85,7 @@ class Capabilities:
     speed_margin: float = 1.0
     yaw_margin: float = 0.6
     valve_torque_nm: float = 0.0
+    max_step_m: float = 0.15
 
     @property
     def endurance_s(self) -> float:

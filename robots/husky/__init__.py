@@ -36,6 +36,7 @@ CAPABILITIES = Capabilities(
     stand_height=_C.STAND_HEIGHT,
     legged=False,
     valve_torque_nm=_UR10_VALVE_TORQUE_MAX,
+    max_step_m=_C.MAX_STEP,
     extras={"arm_power_typical_w": 350.0, "arm_reach_m": 1.3, "mass_kg": _C.MASS + _C.ARM_MASS},
     arm=True,
     damage_actuators=("wheel_f",),  # the front wheels

@@ -28,6 +28,11 @@ WHEEL_RADIUS = WHEEL_DIAMETER / 2
 TRACK = 0.555  # m, wheel centre to wheel centre across [DS]
 WHEELBASE = 0.512  # m, axle to axle [DS]
 GROUND_CLEARANCE = 0.130  # m [DS]
+#: The tallest step or rock the Husky's map lets it cross: the ground clearance less 3 cm
+#: for the tyres' squash and the ground's undulation under the wheels. ESRIC seed 4: at
+#: 0.15 m (the team's default) it drove onto a 13 cm rock it had just analysed, high-centred
+#: on it at 462 s and spun its wheels there for the rest of the run (health 0.05).
+MAX_STEP = GROUND_CLEARANCE - 0.03  # m
 TOP_SPEED = 1.0  # m/s [DS]
 BATTERY_WH = 480.0  # Wh, 24 V x 20 Ah [DS]
 RUNTIME_H = 3.0  # h, typical use [DS]

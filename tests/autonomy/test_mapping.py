@@ -219,3 +219,22 @@ def test_update_cells_ignores_order_and_repeats() -> None:
     b.update_cells(rng.permutation(np.concatenate([cells, cells[::3]])))
     for name in ("elevation", "slope", "step", "roughness", "cost"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+def test_a_rock_the_husky_would_high_centre_on_is_an_obstacle_for_it_only() -> None:
+    """The rock the Husky high-centred on (ESRIC seed 4: 8 cm radius, its top 13 cm up):
+    a walker's map lets it step over, the Husky's (its belly clears 13 cm) does not
+    (robots/husky/constants.py MAX_STEP)."""
+    from missions.build import agent_config  # noqa: F401  (the kinds' figures reach the map)
+    from robots.registry import capabilities
+    from worlds.terrain import Rock
+
+    husky, spot = capabilities("husky").max_step_m, capabilities("spot").max_step_m
+    assert husky < 0.129 < spot
+    world = _plane_world(rocks=(Rock((1.5, 0.0, 0.047), 0.082),))
+    path = np.column_stack([np.linspace(-2.0, 0.0, 11), np.full(11, -0.6)])  # 0.2 m a scan
+    cells = np.array([[1.5, 0.0]])
+    walker = _map_of(world, path, MapConfig(max_step=spot))
+    wheels = _map_of(world, path, MapConfig(max_step=husky))
+    assert np.isfinite(walker.sample(walker.cost, cells)).all()
+    assert not np.isfinite(wheels.sample(wheels.cost, cells)).any()
