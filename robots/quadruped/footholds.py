@@ -67,13 +67,20 @@ class FootholdField:
         if not self._buckets:
             return np.zeros(0, int)
         reach = radius + self._reach
-        lo = np.floor((xy.min(axis=1) - reach) / self.cell).astype(int)
-        hi = np.floor((xy.max(axis=1) + reach) / self.cell).astype(int)
+        cell = self.cell
+        # On Python floats: a numpy call on four points costs more than its arithmetic (the
+        # same IEEE operations, so the same buckets; tested against the numpy original).
+        xs, ys = xy.tolist()
+        i0, i1 = math.floor((min(xs) - reach) / cell), math.floor((max(xs) + reach) / cell)
+        j0, j1 = math.floor((min(ys) - reach) / cell), math.floor((max(ys) + reach) / cell)
+        get = self._buckets.get
         out: list[int] = []
-        for i in range(lo[0], hi[0] + 1):
-            for j in range(lo[1], hi[1] + 1):
-                out.extend(self._buckets.get((i, j), ()))
-        return np.asarray(out, int)
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                b = get((i, j))
+                if b:
+                    out.extend(b)
+        return np.asarray(out, int) if out else np.zeros(0, int)
 
     def _blocked(self, p: np.ndarray, idx: np.ndarray, foot_r: float) -> bool:
         d = np.hypot(self.rocks[idx, 0] - p[0], self.rocks[idx, 1] - p[1])

@@ -119,3 +119,37 @@ def test_trot_rollout_matches_reference(case: str, monkeypatch: pytest.MonkeyPat
         bad = np.flatnonzero((a != b).any(axis=tuple(range(1, a.ndim))))
         assert len(bad) == 0, f"{name} differs first at tick {bad[0] if len(bad) else None}"
         assert a.tobytes() == b.tobytes(), name
+
+
+def _near_reference(field, xy: np.ndarray, radius: float) -> np.ndarray:
+    """FootholdField.near as first written: the bucket range in numpy, every key looked up."""
+    if not field._buckets:
+        return np.zeros(0, int)
+    reach = radius + field._reach
+    lo = np.floor((xy.min(axis=1) - reach) / field.cell).astype(int)
+    hi = np.floor((xy.max(axis=1) + reach) / field.cell).astype(int)
+    out: list[int] = []
+    for i in range(lo[0], hi[0] + 1):
+        for j in range(lo[1], hi[1] + 1):
+            out.extend(field._buckets.get((i, j), ()))
+    return np.asarray(out, int)
+
+
+def test_foothold_near_equals_its_reference() -> None:
+    """The float path returns what the numpy bucket loop does, in its order, on queries
+    inside, across and outside the rocks' extent (negative coordinates too)."""
+    from robots.quadruped.footholds import FootholdField
+
+    rng = np.random.default_rng(7)
+    rocks = np.column_stack([rng.uniform(-20, 20, 40), rng.uniform(-5, 30, 40),
+                             rng.uniform(-0.1, 0.1, 40), rng.uniform(0.05, 0.45, 40)])
+    field = FootholdField(lambda x, y: np.zeros_like(x), rocks)
+    hits = 0
+    for _ in range(3000):
+        c = rng.uniform(-30, 40, 2)
+        xy = c[:, None] + rng.uniform(-0.6, 0.6, (2, 4))
+        r = float(rng.uniform(0.0, 0.2))
+        got, ref = field.near(xy, r), _near_reference(field, xy, r)
+        assert got.dtype == ref.dtype and got.tolist() == ref.tolist()
+        hits += len(ref) > 0
+    assert 100 < hits < 2900  # both branches taken
