@@ -145,6 +145,13 @@ class TrotParams:
         max_swing_lift: A swing over a rock that would need more lift than this keeps the
             normal step height, m (the legs' reach: a foot lifted higher comes so near the
             hip that the IK leaves the HAA range).
+        plane_min_spread: The footholds' plane fit treats the footholds as spread at least
+            this fraction of the standing footprint's narrower spread (its scatter's smaller
+            eigenvalue): four footholds nearly in a line (feet drawn in while turning in
+            place) otherwise fit a steep plane across the line, which the body's attitude
+            followed — a 46° roll goal from one foot on a 15 cm rock, and a fall (ESRIC
+            greedy seed 2).
+        plane_max_slope_deg: Steepest slope the footholds' plane may report, deg.
     """
 
     period_slow: float = 0.5
@@ -192,6 +199,8 @@ class TrotParams:
     low_gravity_duty: float | None = None
     probe_in_actual_frame: bool = False
     max_swing_lift: float = MAX_SWING_LIFT
+    plane_min_spread: float = 0.5
+    plane_max_slope_deg: float = 35.0
 
 
 def adapt_to_gravity(params: TrotParams, g: float) -> TrotParams:
@@ -293,6 +302,10 @@ class TrotController:
         self._kv_over_kp_rows = self._kv_over_kp.tolist()
         nominal = dims.stand_feet()  # (3, 4) base frame
         self._nominal_xy = nominal[:2].copy()
+        # The plane fit's floor on the footholds' scatter (see ``plane_min_spread``).
+        dxy = nominal[:2] - nominal[:2].mean(axis=1, keepdims=True)
+        self._plane_floor = params.plane_min_spread * float(np.linalg.eigvalsh(dxy @ dxy.T)[0])
+        self._plane_max_grad = math.tan(math.radians(params.plane_max_slope_deg))
         self._r = dims.foot_radius
         self._data: mujoco.MjData | None = None
         self._goal = (0.0, 0.0, 0.0)
@@ -448,12 +461,30 @@ class TrotController:
             float(dx @ dz),
             float(dy @ dz),
         )
-        det = sxx * syy - sxy * sxy
-        if det > 1e-9:
-            gx = (syy * sxz - sxy * syz) / det
-            gy = (sxx * syz - sxy * sxz) / det
+        # g = S⁻¹ b on the scatter's eigenbasis, each eigenvalue floored: along a direction
+        # the footholds barely span, the fit keeps (a fraction of) the slope instead of
+        # blowing a few centimetres of height difference up into a cliff.
+        half_tr = 0.5 * (sxx + syy)
+        disc = math.sqrt(max(0.25 * (sxx - syy) ** 2 + sxy * sxy, 0.0))
+        e1 = half_tr + disc
+        e2 = half_tr - disc
+        if abs(sxy) > 1e-12:
+            v1x, v1y = e1 - syy, sxy
+            n = math.hypot(v1x, v1y)
+            v1x, v1y = v1x / n, v1y / n
+        elif sxx >= syy:
+            v1x, v1y = 1.0, 0.0
         else:
-            gx = gy = 0.0
+            v1x, v1y = 0.0, 1.0
+        floor = max(self._plane_floor, 1e-9)
+        c1 = (v1x * sxz + v1y * syz) / max(e1, floor)
+        c2 = (-v1y * sxz + v1x * syz) / max(e2, floor)
+        gx = c1 * v1x - c2 * v1y
+        gy = c1 * v1y + c2 * v1x
+        gn = math.hypot(gx, gy)
+        if gn > self._plane_max_grad:
+            gx *= self._plane_max_grad / gn
+            gy *= self._plane_max_grad / gn
         self._plane = (mx, my, mz, gx, gy)
         self._plane_dirty = False
 
@@ -705,6 +736,20 @@ class TrotController:
             lxy += self._land_shift
         return self._land_cache_z
 
+    def _fall_ground(self, px: float, py: float, plane_z: float) -> float:
+        """The ground the fall test measures the base's height from: the lowest of the
+        footholds' plane under the base, the lowest foothold and the terrain under the base.
+
+        The plane alone is lifted by a foothold on a rock (and tilted across a narrow
+        stance): Spot standing 0.5 m over the ground, one hind foot on a rock, read 0.25 m
+        over the plane, counted as fallen, and was "righted" from its feet (ESRIC greedy
+        seed 2, 24.6 s). A body that is really down is low over all three.
+        """
+        z = min(plane_z, float(self._foothold[2].min()) - self._r)
+        if self.height_fn is not None:
+            z = min(z, float(self.height_fn(np.array([px]), np.array([py]))[0]))
+        return z
+
     def _after_fall(self, data: mujoco.MjData, t: float, px: float, py: float, pz: float) -> None:
         """Joint targets while down: the self-righting sequence, or a hold."""
         rec = self._righting
@@ -885,8 +930,10 @@ class TrotController:
             self._steep = u = u + (u_t - u) * min(dt / 0.5, 1.0)
         ground = mz - self._r + gx * (px - mx) + gy * (py - my)
 
-        # --- fall detection (reported, latched): height over the footholds' plane, tilt
-        if not self._fallen and (pz - ground < p.fall_height * self.dims.stand_height
+        # --- fall detection (reported, latched): height over the ground, tilt
+        if not self._fallen and ((pz - ground < p.fall_height * self.dims.stand_height
+                                  and pz - self._fall_ground(px, py, ground)
+                                  < p.fall_height * self.dims.stand_height)
                                  or r22 < math.cos(p.fall_tilt)):
             self._fallen = True
             self.falls += 1
