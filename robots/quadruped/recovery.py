@@ -7,10 +7,17 @@ still down, then push the body up to stand height. Here each move is a set of jo
 targets for the position servos — the ground, the legs' torque limits and friction decide
 whether it works, so a recovery can fail and is tried again (``max_tries``).
 
-The roll: lying on its left side, the left legs are the ones near the ground; stretched
-and swung outward (abduction, towards the ground) they lever the body over onto its
-belly, while the right legs, in the air, swing over to the same side so their weight
-helps. On the back, all legs swing to one side first, which tips the body onto that side.
+The roll. Leaning on its lower legs (tilted less than ``lever_tilt``) it levers: the
+lower legs stretch and abduct outward, pushing the low side up, the upper legs fold and
+spread to land on. Lying flat on a side it swings the legs back — a move found by trying
+poses from rest (Spot lying still on its side, the legs as they landed): every thigh swings
+round towards the body's back (hip flexion near its limit, knee nearly straight), the low
+legs with the abduction at zero so they slide over the ground instead of digging in, the
+upper legs abducted away from the ground; then the low legs abduct towards the ground, and
+the body tips over its lower belly edge onto the belly. Every second try tucks the upper
+legs instead (knees fully bent). The joint angles take their signs from the standing pose,
+so legs with mirrored hind joints (ANYmal) make the same move. Swings that rock a body lying
+still on its side (the earlier "pump") did not roll it over.
 """
 
 from __future__ import annotations
@@ -42,14 +49,19 @@ class RecoveryParams:
         done_tilt: Tilt under which a stood-up body counts as upright, rad.
         done_height: Fraction of the stand height above ground a stood-up body reaches.
         max_tries: Attempts (roll + stand) before the robot reports itself lost.
-        roll_stretch: Feet this fraction of the stand height from the hips while rolling
-            (past full stretch is clamped to it): the legs' weight, held far out over the
-            belly side, is what tips the body over.
         rolled_tilt: Tilt under which a roll counts as done.
-        pump_s: Half period of the leg swings that rock a body lying flat on its side.
-        lever_tilt: Under this tilt the body leans on its lower legs, which push it up.
+        lever_tilt: A roll that starts under this tilt levers (the body leans on its lower
+            legs, which push it up); one that starts tilted more swings the legs back.
+        roll_stretch: Feet this fraction of the stand height from the hips while levering
+            (past full stretch is clamped to it).
         fold_spread: Feet this much wider apart sideways while folded, m (tapering to the
             standing pose as the body rises).
+        lever_hfe: Hip flexion of the roll, rad (magnitude; its sign is the standing
+            pose's, clipped to the joint range): the thighs point past the horizontal
+            towards the body's back.
+        lever_kfe: Knee angle of the roll's straight legs, rad (magnitude).
+        tuck_kfe: Knee angle of tucked upper legs, rad (magnitude).
+        swing_s: Time the roll swings the legs round before the low legs press down, s.
     """
 
     settle_s: float = 1.0
@@ -62,11 +74,14 @@ class RecoveryParams:
     done_tilt: float = math.radians(30.0)
     done_height: float = 0.7
     max_tries: int = 4
-    roll_stretch: float = 1.5
     rolled_tilt: float = math.radians(25.0)
-    pump_s: float = 0.35
     lever_tilt: float = math.radians(70.0)
+    roll_stretch: float = 1.5
     fold_spread: float = 0.08
+    lever_hfe: float = 2.3
+    lever_kfe: float = 0.25
+    tuck_kfe: float = 2.6
+    swing_s: float = 1.0
 
 
 class SelfRighting:
@@ -86,10 +101,19 @@ class SelfRighting:
         self._stand_feet = dims.stand_feet()
         ranges = dims.joint_ranges()
         self._lo, self._hi = ranges[..., 0], ranges[..., 1]
+        # The lever and tuck poses' joint signs follow the standing pose (mirrored hind
+        # joints flip them).
+        sgn = np.sign(dims.stand_angles())
+        sgn[sgn == 0] = 1.0
+        p = self.params
+        self._lever_hfe = np.clip(sgn[1] * p.lever_hfe, self._lo[1], self._hi[1])
+        self._lever_kfe = np.clip(sgn[2] * p.lever_kfe, self._lo[2], self._hi[2])
+        self._tuck_kfe = np.clip(sgn[2] * p.tuck_kfe, self._lo[2], self._hi[2])
         self.state = self.DONE
         self.tries = 0
         self._t0 = 0.0
         self._side = 1.0
+        self._lean = False
         self._from: np.ndarray | None = None
 
     @property
@@ -120,11 +144,36 @@ class SelfRighting:
         feet[2] = -self.dims.stand_height * height_frac + self.dims.foot_radius
         return leg_ik(self.geo, feet)
 
-    def _roll_pose(self) -> np.ndarray:
-        """Legs stretched sideways towards the ``_side`` the body lies on (abduction limit)."""
-        q = self._pose(self.params.roll_stretch)
-        # Abduction towards the lower side: +q1 moves a foot to the body's left.
-        q[0] = np.where(self._side > 0, self._hi[0], self._lo[0])
+    def _roll_pose(self, lower: float, press: bool) -> np.ndarray:
+        """Joint targets of the roll with the ``lower`` side down (+1: the left).
+
+        Args:
+            lower: +1 when the body lies on its left side, -1 on its right.
+            press: Second phase: the low legs abduct towards the ground.
+        """
+        q = np.empty((3, 4))
+        low = _SIDE == lower
+        # A leg pointing towards the back moves its foot to the body's right for positive
+        # abduction (the opposite of a leg pointing down).
+        lim = np.where(lower > 0, self._hi[0], self._lo[0])  # upper legs: away from the ground
+        press_to = np.where(lower > 0, self._lo[0], self._hi[0])
+        q[0] = np.where(low, press_to if press else 0.0, lim)
+        q[1] = self._lever_hfe
+        q[2] = self._lever_kfe
+        if self.tries % 2:
+            q[1] = np.where(low, q[1], 0.0)  # the other pose: the upper legs tucked
+            q[2] = np.where(low, q[2], self._tuck_kfe)
+        return np.clip(q, self._lo, self._hi)
+
+    def _lever_pose(self, lower: float) -> np.ndarray:
+        """Leaning on the lower legs: they stretch and abduct outward, pushing the low side
+        up, while the upper legs fold and spread outward to land on."""
+        p = self.params
+        q = self._pose(p.roll_stretch)
+        q[0] = np.where(_SIDE > 0, self._hi[0], self._lo[0])  # every leg outward
+        up = _SIDE != lower
+        q[:, up] = self._pose(p.fold_height)[:, up]
+        q[0, up] = np.where(_SIDE[up] > 0, self._hi[0, up], self._lo[0, up])
         return q
 
     def targets(self, t: float, rot: np.ndarray, height: float, q: np.ndarray) -> np.ndarray:
@@ -144,10 +193,13 @@ class SelfRighting:
         if s == self.SETTLE:
             if el >= p.settle_s:
                 if tilt > p.upright_tilt:
-                    # The lower side: the body's y axis points down on the left side.
-                    self._side = -1.0 if rot[2, 1] < 0.0 else 1.0
-                    if self.tries % 2:
-                        self._side = -self._side  # the other way did not work: try this one
+                    # The lower side: the body's y axis points down on the left side (on
+                    # the back, no side is lower: the tries alternate).
+                    if abs(rot[2, 1]) > 0.3:
+                        self._side = 1.0 if rot[2, 1] < 0.0 else -1.0
+                    else:
+                        self._side = 1.0 if self.tries % 2 == 0 else -1.0
+                    self._lean = tilt < p.lever_tilt
                     self._enter(self.ROLL, t, q)
                 else:
                     self._enter(self.FOLD, t, q)
@@ -157,23 +209,9 @@ class SelfRighting:
                 self._enter(self.FOLD, t, q)
             elif el >= p.roll_s:
                 self._retry(t, q)
-            if tilt < p.lever_tilt:
-                # Leaning on the lower legs: stretch them, pushing the low side up, and
-                # spread the upper legs outward to land on.
-                lower = 1.0 if rot[2, 1] < 0.0 else -1.0  # +1: the left side is down
-                q = self._pose(p.roll_stretch)
-                q[0] = np.where(_SIDE > 0, self._hi[0], self._lo[0])  # every leg outward
-                up = _SIDE != lower
-                q[:, up] = self._pose(p.fold_height)[:, up]
-                q[0, up] = np.where(_SIDE[up] > 0, self._hi[0, up], self._lo[0, up])
-                return q
-            # Pump: swing the legs between the two abduction limits, ending each stroke
-            # towards the roll side; the swings rock the body until it tips over.
-            k = int(el / p.pump_s)
-            side = self._side if k % 2 == 0 else -self._side
-            q = self._roll_pose()
-            q[0] = np.where(side > 0, self._hi[0], self._lo[0])
-            return q
+            if self._lean:
+                return self._lever_pose(self._side)
+            return self._roll_pose(self._side, el >= p.swing_s)
         if s == self.FOLD:
             if tilt > p.upright_tilt:
                 self._enter(self.SETTLE, t, q)  # tipped back while folding: roll again

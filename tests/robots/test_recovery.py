@@ -102,3 +102,47 @@ def test_lunar_gravity_stretches_the_gait_and_spot_walks() -> None:
                 start=(-9.0, 0.0, 0.0), gravity=1.62)
     assert res.fell_at is None
     assert tracking_stats(res, settle=4.0)["mean"]["vx"] == pytest.approx(0.6, rel=0.05)
+
+
+@pytest.mark.parametrize("kind", ["spot", pytest.param("anymal", marks=pytest.mark.xfail(
+    strict=True, reason="ANYmal's roll from its side does not tip it onto its belly yet: it "
+    "ends on its back and gives up (docs/design.md §4.5)"))])
+def test_pushed_over_onto_its_side_it_stands_again_within_20_s(kind: str) -> None:
+    """A shove at the body's side rolls the standing robot onto its side (the push is real
+    physics, applied as an external force); it rolls to its belly and stands again."""
+    scene, h = _scene(kind)
+    c = h.controller
+    d = scene.data
+    _run(scene, h, 1.0)
+    # 0.25 s of a sideways shove plus a roll torque about the body's long axis.
+    t0 = d.time
+    runner = Runner(scene)
+
+    def tick(t: float) -> None:
+        c.set_goal(0.0, 0.0, 0.0)
+        f = np.zeros(6)
+        if t0 <= t < t0 + 0.25:
+            f[:3] = (0.0, 900.0, 0.0)
+            f[3:] = (-200.0, 0.0, 0.0)
+        d.xfrc_applied[h.base_body] = f
+
+    runner.every("push", runner.control_dt, tick)
+    down_at = None
+    up_at = None
+    tilted = 0.0
+    while d.time < t0 + 22.0:
+        runner.run(0.05)
+        rot = d.xmat[h.base_body].reshape(3, 3)
+        tilted = max(tilted, math.degrees(math.acos(min(1.0, rot[2, 2]))))
+        if down_at is None and c.fallen:
+            down_at = d.time
+        if down_at is not None and up_at is None and not c.fallen:
+            up_at = d.time
+    d.xfrc_applied[h.base_body] = 0.0
+    assert down_at is not None and tilted > 70.0, "the push did not knock it onto its side"
+    assert c.falls == 1
+    assert up_at is not None and up_at - down_at <= 20.0, f"still down {d.time - down_at:.1f} s after the push"
+    assert c.recoveries == 1 and not c.gave_up
+    rot = d.xmat[h.base_body].reshape(3, 3)
+    assert rot[2, 2] > math.cos(math.radians(20.0))
+    assert d.xpos[h.base_body][2] > 0.8 * h.capabilities.stand_height  # flat ground at z = 0
