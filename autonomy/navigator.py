@@ -343,20 +343,31 @@ class TurnClearance:
     #: Sidestep speed (m/s) and the yaw rate kept meanwhile (rad/s).
     STEP_SPEED = 0.3
     KEEP_WZ = 0.2
+    #: Another robot's lidar returns this near the base count as in the sweep (m): the map
+    #: leaves robots out, and Spot turning in place beside the parked Husky struck its
+    #: wheels with body and shanks and fell (ESRIC greedy seed 2 at 17 s, uncoordinated
+    #: seed 3 at 22 s: onto its back, down for good).
+    MOVER_RADIUS = 0.75
 
     def __init__(self, gmap: GridMap) -> None:
         self.map = gmap
 
-    def __call__(self, obs: Observation, xy: np.ndarray, vx: float, vy: float, wz: float
-                 ) -> tuple[float, float, float]:
+    def __call__(self, obs: Observation, xy: np.ndarray, vx: float, vy: float, wz: float,
+                 movers: np.ndarray | None = None) -> tuple[float, float, float]:
         if abs(wz) < self.TURN_WZ or abs(vx) > self.TURN_VX:
             return vx, vy, wz
         ang = self.ANGLES + obs.yaw
         dirs = np.column_stack([np.cos(ang), np.sin(ang)])
         hit = obstacle_at(self.map, xy + dirs * self.RADII[:, None])
-        if not hit.any():
+        near = np.zeros((0, 2))
+        if movers is not None and len(movers):
+            rel = np.asarray(movers, dtype=np.float64)[:, :2] - xy
+            dist = np.hypot(rel[:, 0], rel[:, 1])
+            close = (dist < self.MOVER_RADIUS) & (dist > 1e-6)
+            near = rel[close] / dist[close, None]
+        if not hit.any() and not len(near):
             return vx, vy, wz
-        away = -dirs[hit].sum(axis=0)
+        away = -dirs[hit].sum(axis=0) - near.sum(axis=0)
         n = float(np.hypot(*away))
         if n < 1e-6:
             return vx, vy, wz  # boxed in all round: the follower and the stuck check decide
@@ -589,7 +600,7 @@ class Navigator:
         if c.status == "reached":
             return Command(), NavStatus.ARRIVED
         vx, wz = self.fan(obs, xy, goal, c.vx, c.wz)
-        vx, vy, wz = self.turn_clearance(obs, xy, vx, c.vy, wz)
+        vx, vy, wz = self.turn_clearance(obs, xy, vx, c.vy, wz, self.movers.movers)
         vx, wz, held_by = self.movers(obs, vx, wz)
         if self.movers.held(now, held_by):
             self._detour(now, xy, goal, held_by)

@@ -47,3 +47,13 @@ def test_clear_ground_or_walking_turns_are_left_alone() -> None:
     tc = TurnClearance(_map_with_rock(-0.5, 0.0))
     assert tc(_obs(0.0), np.zeros(2), 1.0, 0.0, 0.8) == (1.0, 0.0, 0.8)  # walking on
     assert tc(_obs(0.0), np.zeros(2), 0.0, 0.0, 0.1) == (0.0, 0.0, 0.1)  # barely turning
+
+
+def test_another_robot_beside_turns_a_spin_into_a_step_away() -> None:
+    """The map leaves robots out: lidar returns from one parked 0.5 m to the left count."""
+    tc = TurnClearance(_map_with_rock(3.0, 3.0))
+    husky = np.array([[0.0, 0.45], [0.05, 0.5], [-0.05, 0.5]])  # world +y, robot facing +x
+    vx, vy, wz = tc(_obs(0.0), np.zeros(2), 0.0, 0.0, 0.6, husky)
+    assert vy < -0.2 and abs(vx) < 0.1 and abs(wz) <= TurnClearance.KEEP_WZ
+    far = husky + np.array([0.0, 1.0])
+    assert tc(_obs(0.0), np.zeros(2), 0.0, 0.0, 0.6, far) == (0.0, 0.0, 0.6)
