@@ -48,6 +48,7 @@ from autonomy.connectivity import ACK_CHANNEL, OUTBOX_CHANNEL, TELEOP_CHANNEL, C
 from autonomy.follower import PathFollower, wrap_angle
 from autonomy.frontiers import FrontierConfig
 from autonomy.ground_classifier import GroundLayer
+from autonomy.health import expected_performance
 from autonomy.mapping import GridMap, GridSpec, MapConfig
 from autonomy.mapshare import MapShare, MapUplink
 from autonomy.messages import (
@@ -584,7 +585,7 @@ class RobotAgent:
         if obs.results and self._exec.task.kind == "rock_analysis":
             self.closeups += [Closeup(obs.now, self._exec.task.id, r.data) for r in obs.results.values()
                               if isinstance(r, ImageResult) and r.data]
-        return self._stowing(self._exec.step(obs))
+        return self._stowing(_derated(self._exec.step(obs), obs.health))
 
     def _stowing(self, cmd: Command) -> Command:
         """After a fixture task was cut short (given up, replanned) with the arm out, the
@@ -946,3 +947,16 @@ class _SourceContext:
 
     def cancel_task(self, task_id: str) -> None:
         self._agent.node.cancel_task(task_id)
+
+
+def _derated(cmd: Command, health: float) -> Command:
+    """The command slowed to the performance the robot's health lets it expect (paper §2.5).
+
+    A weak leg is not asked to carry a full-speed trot: the velocity goal and the yaw rate
+    scale alike, so the path's curvature (and what the follower tracks) is unchanged, only
+    slower. A healthy robot's command is returned as it is.
+    """
+    perf = expected_performance(health)
+    if perf == 1.0:
+        return cmd
+    return dataclasses.replace(cmd, vx=cmd.vx * perf, vy=cmd.vy * perf, wz=cmd.wz * perf)

@@ -123,3 +123,25 @@ class HealthEstimator:
         }
         self.health = max(c.floor, min(1.0, 1.0 - sum(self.terms.values())))
         return self.health
+
+
+#: Health at or above which a robot expects its full performance: healthy gait and turning
+#: read ≥ 0.9 (issue 12), so nothing a healthy robot does changes.
+FULL_PERFORMANCE_AT = 0.8
+#: The least performance a moving robot expects of itself (a leg at its torque limit still
+#: walks, slowly).
+MIN_PERFORMANCE = 0.3
+
+
+def expected_performance(health: float) -> float:
+    """The share of its healthy speed a robot expects of itself at ``health`` (paper §2.5).
+
+    1 at or above :data:`FULL_PERFORMANCE_AT`, falling in proportion to health below it, and
+    never under :data:`MIN_PERFORMANCE`. The planner divides path lengths by it (a damaged
+    robot's tasks are farther away in time, so its utilities drop and the others take its
+    tasks), its time estimates use it, and the agent derates its locomotion command by it
+    (a weak leg is not asked to carry a trot at full speed).
+    """
+    if health >= FULL_PERFORMANCE_AT:
+        return 1.0
+    return max(MIN_PERFORMANCE, health / FULL_PERFORMANCE_AT)

@@ -45,6 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from autonomy.health import expected_performance
 from autonomy.planner import (
     EstState,
     Plan,
@@ -310,7 +311,8 @@ class MakespanPlanner:
                          float(c.base_dist[i]), s.health)
             nb = s.battery - plen * per_m - c.dur[i] * prof.battery_per_s_task
             after = EstState(float(c.pos[i, 0]), float(c.pos[i, 1]), nb, s.health,
-                             s.t + plen / max(prof.speed, 1e-9) + float(c.dur[i]))
+                             s.t + plen / max(prof.speed * expected_performance(s.health), 1e-9)
+                             + float(c.dur[i]))
             plan.steps.append(PlanStep(ids[int(c.slot[i])], int(c.slot[i]), u,
                                        u - float(c.ref[i]), after,
                                        {"type": float(ut.type), "path": float(ut.path),

@@ -8,7 +8,8 @@ Each planning cycle, for depth d = 1..D:
 3. append the task with the highest ``o_i`` (ties → lowest replica slot, so every planner
    variant is deterministic) and estimate the state after it: pose at the task, battery
    minus path length × learned consumption per metre minus duration × consumption per
-   second, health unchanged, time plus travel and task duration.
+   second, health unchanged, time plus travel (at the speed its health lets it expect,
+   :func:`autonomy.health.expected_performance`) and task duration.
 
 The fast filter (paper §2.2) is a branch-and-bound: with Euclidean distance ≤ path length
 the Euclidean utility is an upper bound of the exact one, so exact path queries are made
@@ -39,6 +40,7 @@ from typing import Protocol
 
 import numpy as np
 
+from autonomy.health import expected_performance
 from autonomy.taskdb import TaskDB
 from autonomy.tasks import Stage, kind_index
 from autonomy.utility import (
@@ -342,11 +344,12 @@ def select_plan(ctx: PlanContext, c: _Cands, depth: int, path: PathCostProvider,
             s = s_true
             nb = 1.0 if c.recharge[best_i] else (
                 s.battery - plen * per_m - c.dur[best_i] * prof.battery_per_s_task)
+        speed = prof.speed * expected_performance(s.health)
         after = EstState(float(c.pos[best_i, 0]), float(c.pos[best_i, 1]), nb, s.health,
-                         s.t + plen / max(prof.speed, 1e-9) + float(c.dur[best_i]))
+                         s.t + plen / max(speed, 1e-9) + float(c.dur[best_i]))
         if spread_per_m > 0:
             after.spread_m, after.spread_battery, after.spread_s = _spread_after(
-                s, plen, float(c.dur[best_i]), per_m, prof.speed, spread_per_m,
+                s, plen, float(c.dur[best_i]), per_m, speed, spread_per_m,
                 bool(c.recharge[best_i]))
             u -= penalty
         ut = utility(prof.weights, float(c.type_u[best_i]), plen, s.battery,

@@ -11,7 +11,11 @@
   for every b (cos π/2 = 0). We read it as ``−u_battery = cos(b·π/2)^5·|p_base − p_task|``:
   ≈0 at full charge (b = 1), ``|p_base − p_task|`` when empty, so a draining robot prefers
   tasks near the base and, as its plan moves on, the return trip.
-* health: ``u_health = h``.
+* health: ``u_health = h``. Health also scales the robot's expected performance
+  (:func:`autonomy.health.expected_performance`, 1 for a healthy robot): below it the path
+  term is ``−L / perf(h)``, the metres a healthy robot walks in the time the hurt one needs,
+  so a damaged robot's utilities fall most for the far tasks and the others take them
+  (paper §2.5: "its utility for tasks are reduced").
 
 :func:`utility` is the one place the weighted sum is written: the planner (every candidate
 of a cycle), the task node (the utility of a claim, a lease refresh, a takeover) and the
@@ -27,6 +31,7 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
+from autonomy.health import expected_performance
 from autonomy.tasks import kind_index, kind_names
 
 
@@ -127,7 +132,8 @@ def utility(w: Weights, type_u: np.ndarray | float, path_len: np.ndarray | float
     capability mask, feasibility (battery reserve) and contest bars are the caller's.
 
     The terms are ``w_type·c``, ``−w_path·L``, ``−(w_battery·cos(b·π/2)^5)·D`` and
-    ``w_health·h``, and ``total`` is ``((type + path) + battery) + health``. Negation is
+    ``w_health·h``, where a robot that expects less than its full performance at health h
+    walks ``L / perf(h)`` (healthy: ``L`` itself, bit for bit), and ``total`` is ``((type + path) + battery) + health``. Negation is
     exact in IEEE arithmetic, so this is bit for bit the expression
     ``w_type·c − w_path·L − w_battery·pull·D + w_health·h`` evaluated left to right, as
     the planner, task node and oracle used to write it each on its own.
@@ -144,7 +150,8 @@ def utility(w: Weights, type_u: np.ndarray | float, path_len: np.ndarray | float
         The weighted terms and their sum.
     """
     t = w.type * type_u
-    p = -w.path * path_len
+    perf = expected_performance(health)
+    p = -w.path * path_len if perf == 1.0 else -w.path * (path_len / perf)
     b = -(w.battery * battery_pull(battery)) * base_dist
     h = w.health * health
     return UtilityTerms(t, p, b, h, t + p + b + h)
