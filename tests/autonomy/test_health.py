@@ -57,3 +57,16 @@ def test_standing_still_is_not_scored_and_a_fall_zeroes_health() -> None:
     assert est.update(DT, 1.0, 1.0, 0.3) > 0.9  # got up: health is back
     assert est.update(DT, 1.0, 0.0, 0.3, fallen=True) == 0.0  # down for good
     assert est.update(DT, 1.0, 1.0, 0.3) == 0.0
+
+
+def test_a_hurt_robot_slows_down_and_a_healthy_one_does_not() -> None:
+    """The agent's self-protective derate: the command scales by the expected performance
+    (velocity and yaw rate alike, so the path's curvature is kept); healthy is untouched."""
+    from autonomy.agent import _derated
+    from autonomy.messages import Command
+
+    cmd = Command(1.2, 0.2, 0.6)
+    assert _derated(cmd, 0.85) is cmd
+    slow = _derated(cmd, 0.4)
+    assert (slow.vx, slow.vy, slow.wz) == (0.6, 0.1, 0.3)
+    assert _derated(cmd, 0.0).vx == 1.2 * 0.3

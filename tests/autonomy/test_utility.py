@@ -15,6 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from autonomy.baselines import OracleCoordinator
+from autonomy.health import expected_performance
 from autonomy.planner import EstState, PlanContext, _utility, candidates
 from autonomy.taskdb import TaskDB
 from autonomy.utility import EuclideanPathCost, RobotProfile, UtilityTerms, Weights, utility
@@ -30,8 +31,17 @@ def ref_pull(b: float) -> float:
 def ref_utility(w: Weights, c: float, length: float, b: float, base_dist: float,
                 h: float) -> float:
     """Slow reference: the paper's u = Σ w_j u_j for one candidate, in Python floats,
-    written as the planner, the task node and the oracle each wrote it before."""
+    written as the planner, the task node and the oracle each wrote it before; below full
+    performance the path is walked at the speed health leaves (``L / perf(h)``)."""
+    length = ref_walked(length, h)
     return w.type * c - w.path * length - w.battery * ref_pull(b) * base_dist + w.health * h
+
+
+def ref_walked(length: float, h: float) -> float:
+    """The path length in healthy metres: ``L / perf(h)``, perf = 1 from health 0.8 up, else
+    h / 0.8 but not under 0.3."""
+    perf = 1.0 if h >= 0.8 else max(0.3, h / 0.8)
+    return length if perf == 1.0 else length / perf
 
 
 def _bits(x: float) -> bytes:
@@ -60,7 +70,7 @@ def test_vectorized_equals_scalar_reference(w, b, h, rows) -> None:
         assert _same(terms.total[i], ref_utility(w, ci, li, b, di, h)), (i, ci, li, di)
         # The terms are the weighted features; they sum (in order) to the total.
         assert _same(terms.type[i], w.type * ci)
-        assert _same(terms.path[i], -(w.path * li))
+        assert _same(terms.path[i], -(w.path * ref_walked(li, h)))
         assert _same(terms.battery[i], -(w.battery * ref_pull(b) * di))
         assert _same(terms.total[i], terms.type[i] + terms.path[i] + terms.battery[i]
                      + terms.health)
@@ -78,9 +88,24 @@ def test_scalar_query_gives_a_float(w, c, ln, b, d, h) -> None:
 
 def test_paper_example_terms() -> None:
     t = utility(Weights(1.0, 2.0, 3.0, 10.0), np.array([10.0]), np.array([4.0]), 0.0,
-                np.array([5.0]), 0.5)
-    assert (t.type[0], t.path[0], t.battery[0], t.health) == (10.0, -8.0, -15.0, 5.0)
-    assert t.total[0] == 10.0 - 8.0 - 15.0 + 5.0
+                np.array([5.0]), 0.875)
+    assert (t.type[0], t.path[0], t.battery[0], t.health) == (10.0, -8.0, -15.0, 8.75)
+    assert t.total[0] == 10.0 - 8.0 - 15.0 + 8.75
+
+
+def test_a_damaged_robot_walks_its_paths_slower() -> None:
+    """Below health 0.8 the path is in healthy metres (L / perf): at health 0.4 the robot
+    expects half its speed, so a 4 m path costs what 8 m cost it healthy."""
+    w = Weights(1.0, 2.0, 3.0, 10.0)
+    t = utility(w, np.array([10.0]), np.array([4.0]), 1.0, np.array([5.0]), 0.4)
+    assert (t.path[0], t.health) == (-16.0, 4.0)
+    assert expected_performance(0.4) == 0.5
+    assert expected_performance(0.8) == expected_performance(1.0) == 1.0
+    assert expected_performance(0.0) == 0.3  # never slower than 0.3 of its speed
+    # The drop grows with the path: far tasks go to the healthy robots first.
+    far = utility(w, 10.0, 40.0, 1.0, 5.0, 0.4).total - utility(w, 10.0, 40.0, 1.0, 5.0, 1.0).total
+    near = utility(w, 10.0, 4.0, 1.0, 5.0, 0.4).total - utility(w, 10.0, 4.0, 1.0, 5.0, 1.0).total
+    assert far < near < 0
 
 
 def _random_db(rng: np.random.Generator, n: int) -> TaskDB:
