@@ -15,6 +15,13 @@ Damage is felt, not read from a flag. Three signals, each a slow moving average:
 
 Each maps its excess over a healthy baseline to lost health; health is in [floor, 1] and
 0 while the robot is down.
+
+What the robot plans with is its *assessed* health (:attr:`HealthEstimator.assessed`): it
+follows the estimate down at once, but once below full performance
+(:data:`FULL_PERFORMANCE_AT`) it climbs back only slowly (``recover_tau_s``). A robot that
+slows to spare a weak leg (:func:`expected_performance`) strains it less, and the estimate
+recovers; the leg has not healed, so the assessment does not forget it within seconds. At
+or above full performance the assessment is the estimate itself, bit for bit.
 """
 
 from __future__ import annotations
@@ -42,6 +49,8 @@ class HealthConfig:
         saturated_at: Fraction of the force limit at which a joint counts as saturated.
         floor: Lowest health a moving robot is given (0 is reserved for a fallen robot).
         min_speed: Commands slower than this are not scored (standing still says little).
+        recover_tau_s: Time constant with which the assessed health climbs back toward the
+            estimate while below full performance, seconds.
     """
 
     tau_s: float = 20.0
@@ -55,6 +64,7 @@ class HealthConfig:
     saturated_at: float = 0.95
     floor: float = 0.05
     min_speed: float = 0.15
+    recover_tau_s: float = 120.0
 
 
 class HealthEstimator:
@@ -75,6 +85,9 @@ class HealthEstimator:
         self.saturation = np.zeros(n)
         self.fallen = False
         self.health = 1.0
+        #: The health the robot plans with (see the module docstring).
+        self.assessed = 1.0
+        self._before_fall: float | None = None
         self.terms: dict[str, float] = {"error": 0.0, "effort": 0.0, "saturation": 0.0}
 
     def update(
@@ -104,7 +117,12 @@ class HealthEstimator:
             self.fallen = True
         if self.fallen or fallen:
             self.health = 0.0
+            if not self.fallen and self._before_fall is None:
+                self._before_fall = self.assessed  # a fall it gets up from is no damage
+            self.assessed = 0.0
             return self.health
+        if self._before_fall is not None:
+            self.assessed, self._before_fall = self._before_fall, None
         a = min(1.0, dt / c.tau_s)
         moving = commanded_speed >= c.min_speed
         if moving:
@@ -122,7 +140,16 @@ class HealthEstimator:
             "saturation": c.saturation_gain * max(0.0, worst - c.healthy_saturation),
         }
         self.health = max(c.floor, min(1.0, 1.0 - sum(self.terms.values())))
+        self._assess(dt)
         return self.health
+
+    def _assess(self, dt: float) -> None:
+        """Down with the estimate at once; up slowly while below full performance."""
+        h = self.health
+        if h <= self.assessed or self.assessed >= FULL_PERFORMANCE_AT:
+            self.assessed = h
+        else:
+            self.assessed += min(1.0, dt / self.config.recover_tau_s) * (h - self.assessed)
 
 
 #: Health at or above which a robot expects its full performance: healthy gait and turning

@@ -114,7 +114,7 @@ class Observation:
         yaw: Heading, radians.
         speed: Achieved planar speed, m/s.
         battery: Charge fraction.
-        health: Health estimate in [0, 1].
+        health: Assessed health in [0, 1] (what the robot plans with, autonomy.health).
         scan_points: World-frame lidar points since the last tick (N, 3), or None.
         sensor_origin: Lidar origin of that scan, (3,).
         arm_reached: Whether the arm has reached its last commanded pose.

@@ -265,7 +265,7 @@ class RobotSim:
                 dose = self.dosimeter.read(t, float(pos[0]), float(pos[1]))
         return Observation(now=t, x=float(pos[0]), y=float(pos[1]), yaw=h.yaw(d),
                            speed=float(math.hypot(v[0], v[1])), battery=self.battery.charge,
-                           health=self.health.health, scan_points=pts, sensor_origin=origin,
+                           health=self.health.assessed, scan_points=pts, sensor_origin=origin,
                            arm_reached=arm_ok, results=results, movers=self.movers,
                            link=link, dose=dose, ground_labels=labels)
 

@@ -70,3 +70,32 @@ def test_a_hurt_robot_slows_down_and_a_healthy_one_does_not() -> None:
     slow = _derated(cmd, 0.4)
     assert (slow.vx, slow.vy, slow.wz) == (0.6, 0.1, 0.3)
     assert _derated(cmd, 0.0).vx == 1.2 * 0.3
+
+
+def test_the_assessment_follows_damage_down_at_once_and_recovers_slowly() -> None:
+    """A leg that saturates half the time drags the assessed health down with the estimate;
+    when the strain stops (the robot spared the leg) the estimate recovers within tens of
+    seconds but the assessment, below full performance, only over minutes."""
+    rng = np.random.default_rng(4)
+    est = HealthEstimator(groups=LIMBS)
+    _run(est, 60.0, rng, sat_leg0=0.6)
+    assert est.health <= 0.5 and est.assessed == est.health
+    _run(est, 60.0, rng, sat_leg0=0.02)
+    assert est.health >= 0.9
+    assert est.assessed < 0.8  # not forgotten after a minute of sparing the leg
+
+
+def test_a_healthy_robot_is_assessed_at_its_estimate_and_a_fall_is_no_damage() -> None:
+    rng = np.random.default_rng(5)
+    est = HealthEstimator(groups=LIMBS)
+    for h in _run(est, 120.0, rng, sat_leg0=0.05):
+        assert h >= 0.8
+    assert est.assessed == est.health
+    before = est.assessed
+    est.update(DT, 1.0, 0.0, 0.5, fallen=True, lost=False)
+    assert est.health == est.assessed == 0.0
+    est.update(DT, 1.0, 0.9, 0.4, load_fraction=np.full(12, 0.3))  # up again
+    assert est.assessed == est.health and abs(est.assessed - before) < 0.05
+    est.update(DT, 1.0, 0.0, 0.5, fallen=True, lost=True)
+    est.update(DT, 1.0, 0.9, 0.4)
+    assert est.assessed == 0.0  # lost for good
