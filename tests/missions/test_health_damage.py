@@ -1,5 +1,7 @@
-"""Issue 12's health floor in physics: a leg with 60 % torque loss reads ≤ 0.7 within 30 s,
-while the healthy robots beside it read healthy (≥ 0.9) for ≥ 95 % of the run."""
+"""Issue 12's health floors in physics: a leg with 60 % torque loss reads ≤ 0.7 within 30 s,
+while the healthy robots beside it read healthy (≥ 0.9) for ≥ 95 % of the run; and the
+handover (paper §2.5): with that damage on Spot, ANYmal maps more of what is mapped after it
+than it does in the same run undamaged."""
 
 from __future__ import annotations
 
