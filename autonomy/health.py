@@ -154,7 +154,7 @@ class HealthEstimator:
 
 #: Health at or above which a robot expects its full performance: healthy gait and turning
 #: read ≥ 0.9 (issue 12), so nothing a healthy robot does changes.
-FULL_PERFORMANCE_AT = 0.8
+FULL_PERFORMANCE_AT = 0.7
 #: The least performance a moving robot expects of itself (a leg at its torque limit still
 #: walks, slowly).
 MIN_PERFORMANCE = 0.3

@@ -66,8 +66,8 @@ def test_a_hurt_robot_slows_down_and_a_healthy_one_does_not() -> None:
     from autonomy.messages import Command
 
     cmd = Command(1.2, 0.2, 0.6)
-    assert _derated(cmd, 0.85) is cmd
-    slow = _derated(cmd, 0.4)
+    assert _derated(cmd, 0.75) is cmd
+    slow = _derated(cmd, 0.35)
     assert (slow.vx, slow.vy, slow.wz) == (0.6, 0.1, 0.3)
     assert _derated(cmd, 0.0).vx == 1.2 * 0.3
 
@@ -82,14 +82,14 @@ def test_the_assessment_follows_damage_down_at_once_and_recovers_slowly() -> Non
     assert est.health <= 0.5 and est.assessed == est.health
     _run(est, 60.0, rng, sat_leg0=0.02)
     assert est.health >= 0.9
-    assert est.assessed < 0.8  # not forgotten after a minute of sparing the leg
+    assert est.assessed < 0.7  # not forgotten after a minute of sparing the leg
 
 
 def test_a_healthy_robot_is_assessed_at_its_estimate_and_a_fall_is_no_damage() -> None:
     rng = np.random.default_rng(5)
     est = HealthEstimator(groups=LIMBS)
     for h in _run(est, 120.0, rng, sat_leg0=0.05):
-        assert h >= 0.8
+        assert h >= 0.7
     assert est.assessed == est.health
     before = est.assessed
     est.update(DT, 1.0, 0.0, 0.5, fallen=True, lost=False)
