@@ -64,7 +64,7 @@ class HealthConfig:
     saturated_at: float = 0.95
     floor: float = 0.05
     min_speed: float = 0.15
-    recover_tau_s: float = 120.0
+    recover_tau_s: float = 300.0
 
 
 class HealthEstimator:
@@ -163,12 +163,13 @@ MIN_PERFORMANCE = 0.3
 def expected_performance(health: float) -> float:
     """The share of its healthy speed a robot expects of itself at ``health`` (paper §2.5).
 
-    1 at or above :data:`FULL_PERFORMANCE_AT`, falling in proportion to health below it, and
-    never under :data:`MIN_PERFORMANCE`. The planner divides path lengths by it (a damaged
+    1 at or above :data:`FULL_PERFORMANCE_AT`, ``(h / FULL_PERFORMANCE_AT)²`` below it (a leg
+    assessed at 0.5, where Spot's leg at 40 % torque settles once spared, walks at half speed),
+    and never under :data:`MIN_PERFORMANCE`. The planner divides path lengths by it (a damaged
     robot's tasks are farther away in time, so its utilities drop and the others take its
     tasks), its time estimates use it, and the agent derates its locomotion command by it
     (a weak leg is not asked to carry a trot at full speed).
     """
     if health >= FULL_PERFORMANCE_AT:
         return 1.0
-    return max(MIN_PERFORMANCE, health / FULL_PERFORMANCE_AT)
+    return max(MIN_PERFORMANCE, (health / FULL_PERFORMANCE_AT) ** 2)

@@ -67,8 +67,9 @@ def test_a_hurt_robot_slows_down_and_a_healthy_one_does_not() -> None:
 
     cmd = Command(1.2, 0.2, 0.6)
     assert _derated(cmd, 0.75) is cmd
-    slow = _derated(cmd, 0.35)
-    assert (slow.vx, slow.vy, slow.wz) == (0.6, 0.1, 0.3)
+    slow = _derated(cmd, 0.5)
+    f = (0.5 / 0.7) ** 2
+    assert (slow.vx, slow.vy, slow.wz) == (1.2 * f, 0.2 * f, 0.6 * f)
     assert _derated(cmd, 0.0).vx == 1.2 * 0.3
 
 

@@ -231,7 +231,7 @@ def test_consumption_is_learned() -> None:
 
 
 def test_a_damaged_robot_expects_to_take_longer() -> None:
-    """The look-ahead's time runs at the speed health leaves (half at health 0.35)."""
+    """The look-ahead's time runs at the speed health leaves (0.51 of it at health 0.5)."""
     src = TaskDB("mc")
     src.create_task("exploration", (10.0, 0.0), duration=5.0)
     db = TaskDB("r0")
@@ -239,19 +239,19 @@ def test_a_damaged_robot_expects_to_take_longer() -> None:
     prof = RobotProfile("r0", {"exploration": 10.0}, speed=2.0)
     p = make_planner("paper", depth=1)
     healthy = p.plan(_ctx(db, prof, EstState(0, 0, 1.0, 0.9))).steps[0]
-    hurt = p.plan(_ctx(db, prof, EstState(0, 0, 1.0, 0.35))).steps[0]
+    hurt = p.plan(_ctx(db, prof, EstState(0, 0, 1.0, 0.5))).steps[0]
     assert healthy.after.t == pytest.approx(10 / 2 + 5)
-    assert hurt.after.t == pytest.approx(10 / 1 + 5)
+    assert hurt.after.t == pytest.approx(10 / (2 * (0.5 / 0.7) ** 2) + 5)
     assert hurt.utility < healthy.utility
 
 
 def test_a_damaged_robot_does_not_take_the_long_walk() -> None:
     """Paper §2.5: a teammate bids 12 for the near task. Healthy, r0 leaves it that one and
-    walks to the far task (o = 8 against 5); at health 0.35 (half speed) the far walk costs
-    it twice the metres (o = −10.5 against −4.5) and it stays near, leaving the far task."""
+    walks to the far task (o = 8 against 5); at health 0.5 (about half speed) the far walk
+    costs it twice the metres (o ≈ −8.5 against ≈ −2.9) and it stays near."""
     db = _line_db([3.0, 12.0])
     prof = RobotProfile("r0", {"exploration": 10.0}, Weights(health=10.0))
     om = np.array([12.0, -np.inf])
     p = make_planner("paper", depth=1, floor="zero")
     assert p.plan(_ctx(db, prof, EstState(0, 0, 1.0, 1.0), om)).ids == ["mc:2"]
-    assert p.plan(_ctx(db, prof, EstState(0, 0, 1.0, 0.35), om)).ids == ["mc:1"]
+    assert p.plan(_ctx(db, prof, EstState(0, 0, 1.0, 0.5), om)).ids == ["mc:1"]

@@ -11,6 +11,7 @@ import math
 import struct
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -39,8 +40,8 @@ def ref_utility(w: Weights, c: float, length: float, b: float, base_dist: float,
 
 def ref_walked(length: float, h: float) -> float:
     """The path length in healthy metres: ``L / perf(h)``, perf = 1 from health 0.7 up, else
-    h / 0.7 but not under 0.3."""
-    perf = 1.0 if h >= 0.7 else max(0.3, h / 0.7)
+    (h / 0.7)² but not under 0.3."""
+    perf = 1.0 if h >= 0.7 else max(0.3, (h / 0.7) ** 2)
     return length if perf == 1.0 else length / perf
 
 
@@ -94,17 +95,17 @@ def test_paper_example_terms() -> None:
 
 
 def test_a_damaged_robot_walks_its_paths_slower() -> None:
-    """Below health 0.7 the path is in healthy metres (L / perf): at health 0.35 the robot
-    expects half its speed, so a 4 m path costs what 8 m cost it healthy."""
+    """Below health 0.7 the path is in healthy metres (L / perf): at health 0.5 the robot
+    expects about half its speed, so a 4 m path costs what 8 m cost it healthy."""
     w = Weights(1.0, 2.0, 3.0, 10.0)
-    t = utility(w, np.array([10.0]), np.array([4.0]), 1.0, np.array([5.0]), 0.35)
-    assert (t.path[0], t.health) == (-16.0, 3.5)
-    assert expected_performance(0.35) == 0.5
+    t = utility(w, np.array([10.0]), np.array([4.0]), 1.0, np.array([5.0]), 0.5)
+    assert expected_performance(0.5) == pytest.approx((0.5 / 0.7) ** 2)  # 0.51
+    assert t.path[0] == pytest.approx(-2.0 * 4.0 / expected_performance(0.5)) and t.health == 5.0
     assert expected_performance(0.7) == expected_performance(1.0) == 1.0
     assert expected_performance(0.0) == 0.3  # never slower than 0.3 of its speed
     # The drop grows with the path: far tasks go to the healthy robots first.
-    far = utility(w, 10.0, 40.0, 1.0, 5.0, 0.35).total - utility(w, 10.0, 40.0, 1.0, 5.0, 1.0).total
-    near = utility(w, 10.0, 4.0, 1.0, 5.0, 0.35).total - utility(w, 10.0, 4.0, 1.0, 5.0, 1.0).total
+    far = utility(w, 10.0, 40.0, 1.0, 5.0, 0.5).total - utility(w, 10.0, 40.0, 1.0, 5.0, 1.0).total
+    near = utility(w, 10.0, 4.0, 1.0, 5.0, 0.5).total - utility(w, 10.0, 4.0, 1.0, 5.0, 1.0).total
     assert far < near < 0
 
 
