@@ -207,3 +207,44 @@ def test_the_comm_point_lies_inside_the_covered_room_and_off_others_points() -> 
     assert inside == (5.5, 2.5)  # 2 m of good cells round it
     other = m.nearest_good(12.0, 1.5, 0.3, interior_m=2.0, avoid=[inside])
     assert other is not None and math.dist(other, inside) >= 1.5
+
+
+def test_a_robot_short_of_the_link_drives_on_to_the_comm_point_until_it_is_up() -> None:
+    # Coverage ends 0.1 m past the comm point (readings at x = 4.5, link only west of
+    # x = 4.6): within ARRIVE_M (0.5 m) of the point, coming from the east, the robot is
+    # still outside it. It must drive on until its radio reports the link, and send from
+    # there — not hold where it stopped, with nothing sent.
+    net = SimNetwork(np.random.default_rng(0), LinkParams(latency_s=0.0, bandwidth_Bps=1e6),
+                     LinkParams(latency_s=0.0, bandwidth_Bps=1e6))
+    mc = net.add_node("mc", (1.0, 10.0))
+    a = _agent(net)
+    x, y, yaw, dt = 4.5, 10.0, 0.0, 0.25
+    arrivals: list[float] = []  # robot x when outbox frames reached mission control
+
+    def link(px: float) -> float:
+        return 0.9 if px < 4.6 else 0.0
+
+    def tick(now: float, first: bool = False) -> None:
+        nonlocal x, y, yaw
+        obs = Observation(now, x, y, yaw, scan_points=_flat_scan() if first else None,
+                          sensor_origin=np.array([x, y, 0.5]) if first else None, link=link(x))
+        a.perceive(obs)
+        if first:
+            a.share.refresh_local()
+        cmd = a.decide(obs)
+        net.advance(now)
+        arrivals.extend(x for _ in _outbox_frames(mc.receive()))
+        yaw += cmd.wz * dt
+        x += (cmd.vx * math.cos(yaw) - cmd.vy * math.sin(yaw)) * dt
+        y += (cmd.vx * math.sin(yaw) + cmd.vy * math.cos(yaw)) * dt
+
+    tick(0.0, first=True)  # the map learns the link at the comm point
+    x, t = 15.0, 1.0
+    a.send_to_mc("result", b'{"kind": "test"}', t)
+    for _ in range(400):  # 100 s: the trip starts after max_wait (20 s)
+        tick(t)
+        t += dt
+        if arrivals:
+            break
+    assert arrivals, f"nothing reached mission control; the robot stopped at x = {x:.2f}"
+    assert all(xr < 4.6 for xr in arrivals)
