@@ -66,6 +66,13 @@ STALL_S = 3.0
 #: Progress that resets the stall clock: rad (valve), m (button).
 PROGRESS_VALVE = 0.02
 PROGRESS_BUTTON = 0.0005
+#: s the arm may hold short of the stand-off, its planned move over, before the move is
+#: planned again from where the body is now (the Spot Arm's plan is aimed from a base
+#: pose filtered over 0.5 s: planned while Spot still turned in from its Face step, it
+#: ended 21 cm aside, and holding re-solves cannot jump to the right branch), ...
+APPROACH_REPLAN_S = 1.0
+#: ... at most this many times (then the work fails).
+APPROACH_REPLANS = 4
 
 
 class ToolArm(Protocol):
@@ -88,6 +95,10 @@ class ToolArm(Protocol):
 
     def move_done(self, data: mujoco.MjData) -> bool:
         """Whether the planned move has finished within tolerance."""
+
+    @property
+    def moving(self) -> bool:
+        """Whether a planned move is still running."""
 
 
 def add_socket(body: mujoco.MjsBody, name: str, mouth: np.ndarray, rot: np.ndarray) -> None:
@@ -168,6 +179,8 @@ class FixtureWork:
         self._centre = np.zeros(3)
         self._rot = np.eye(3)
         self._interrupted = False
+        self._t_short: float | None = None  # approach: since when the arm holds short
+        self.replans = 0
 
     def interrupt(self, arm: ToolArm, data: mujoco.MjData) -> None:
         """Stop the work for another command: pull the tool straight out first if it is on
@@ -233,6 +246,18 @@ class FixtureWork:
                 start = arm.tip_pose(data)[:3, 3]
                 self._line = (start, self._engaged(arm, data) - start, now)
                 self.phase = "engage"
+                return
+            if arm.moving:
+                self._t_short = None
+                return
+            if self._t_short is None:
+                self._t_short = now
+            elif now - self._t_short >= APPROACH_REPLAN_S:
+                self._t_short = None
+                self.replans += 1
+                if self.replans > APPROACH_REPLANS or not arm.plan_tip(
+                        data, _pose(self._rot, self._standoff(arm, data))):
+                    self._fail(f"{f.kind} {f.key}: the arm did not settle at the stand-off")
             return
         if self.phase == "engage":
             if self._follow_line(arm, data, now):

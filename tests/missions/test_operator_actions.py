@@ -41,7 +41,9 @@ def test_esric_has_no_operator_actions() -> None:
 def test_an_operator_assignment_is_honoured_in_the_mission(tmp_path) -> None:
     # The pump-room button may go to either arm (the Husky did every fixture in the runs
     # without assignments); the operator gives it to Spot. From then on no replica shows
-    # anyone but Spot holding it, Spot takes it, and the Husky never does it.
+    # anyone but Spot holding it, Spot takes it, and the Husky never does it; Spot's press
+    # is verified by the button's joint (its arm planned the stand-off from a body still
+    # turning in from its Face step and held 21-31 cm aside until the work re-plans it).
     key = "pump_panel/button/pump_stop"
     scn = load_scenario("enrich", [
         f"operators.actions=[{{at_s: 2, assign: {{task: {key}, robot: spot}}}}]",
@@ -62,4 +64,5 @@ def test_an_operator_assignment_is_honoured_in_the_mission(tmp_path) -> None:
     assert fx["assigned_to"] == "spot", json.dumps(fx)
     assert "spot" in owners, owners  # Spot took the assigned task
     assert owners <= {None, "", "spot"}, owners  # nobody else ever held it
-    assert fx["by"] in (None, "spot"), json.dumps(fx)
+    assert fx["by"] == "spot" and fx["stage_at_mc"] == "done", json.dumps(fx)
+    assert fx["verified_at_s"] is not None and fx["verified_at_s"] < 150.0, json.dumps(fx)
