@@ -109,16 +109,25 @@ class ConnectivityMap:
         """Comm points (K, 2) of the cells whose mean quality is at least ``threshold`` (each
         the quality-weighted mean of the positions its readings were taken at); with
         ``interior_m``, only those whose every cell within it is measured good too (a
-        place inside the covered room, not in its doorway) when there are any."""
+        place inside the covered room, not in its doorway) when there are any; else those
+        at least ``interior_m`` from every cell measured bad (a robot that has only driven
+        through the room measured a strip of it: the strip's far end, not its doorway end)
+        when there are any; else the good cells farthest from the bad ones."""
         with np.errstate(invalid="ignore", divide="ignore"):
             q = self.sum / self.n
         good = (self.n > 0) & (q >= threshold)
         r = int(round(interior_m / self.cell))
-        if r > 0:
+        if r > 0 and good.any():
             inner = ndimage.binary_erosion(good, np.ones((2 * r + 1, 2 * r + 1), bool),
                                            border_value=0)
             if inner.any():
                 good = inner
+            else:
+                bad = (self.n > 0) & ~good
+                if bad.any():
+                    dist = ndimage.distance_transform_edt(~bad) * self.cell
+                    far = good & (dist >= interior_m)
+                    good = far if far.any() else good & (dist >= float(dist[good].max()) - 1e-9)
         iy, ix = np.nonzero(good)
         w = np.maximum(self.sum[iy, ix], 1e-12)
         return np.stack([self.qx[iy, ix] / w, self.qy[iy, ix] / w], axis=1)

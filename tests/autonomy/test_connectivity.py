@@ -248,3 +248,14 @@ def test_a_robot_short_of_the_link_drives_on_to_the_comm_point_until_it_is_up() 
             break
     assert arrivals, f"nothing reached mission control; the robot stopped at x = {x:.2f}"
     assert all(xr < 4.6 for xr in arrivals)
+
+
+def test_a_strip_of_good_readings_gives_a_comm_point_away_from_the_doorway() -> None:
+    # A robot that only drove in along y = 1.5 measured a strip: no cell has good cells
+    # all round it. The comm point is then 2 m from the nearest cell measured bad, not
+    # the good cell next to the doorway.
+    m = ConnectivityMap((0, 0, 20, 20), 1.0)
+    for ix in range(14):
+        m.record(ix + 0.5, 1.5, 1.0 if ix < 8 else 0.0)
+    p = m.nearest_good(12.0, 1.5, 0.3, interior_m=2.0)
+    assert p == (6.5, 1.5)  # its cell 2 m from the first bad one (x 8-9)
