@@ -177,6 +177,11 @@ class AgentConfig:
     task_sources: tuple[str, ...] = DEFAULT_TASK_SOURCES
     comms: CommsConfig | None = None
     radiation: RadiationConfig | None = None
+    #: Slow zones (xmin, ymin, xmax, ymax, speed m/s): door sills and cable ramps of an
+    #: indoor floor plan, inflated by its margin (empty: none).
+    slow_zones: tuple[tuple[float, float, float, float, float], ...] = ()
+    #: m, other robots' lidar returns this close stop a turn in place (0: off).
+    turn_guard_m: float = 0.0
     kind: str = ""
     path_cost: str = DEFAULT_PATH_COST
     targets: str = DEFAULT_TARGETS
@@ -339,6 +344,8 @@ class RobotAgent:
         )
         self.navigator = Navigator(self.id, self.own, self.share, self.path_cost,
                                    cfg.top_speed, cfg.top_yaw_rate, on_event=self._event)
+        self.navigator.turn_clearance.movers_m = cfg.turn_guard_m
+        self.navigator.slow_zones = np.asarray(cfg.slow_zones, float).reshape(-1, 5)
         origin, spacing, threshold = cfg.science
         self.deposit = DepositMapper(origin, spacing, threshold)
         self.frontier_cfg = FrontierConfig(view_radius=max(cfg.mapping_range - 1.5, 2.0))

@@ -346,14 +346,29 @@ class TurnClearance:
 
     def __init__(self, gmap: GridMap) -> None:
         self.map = gmap
+        #: m; > 0 (indoor missions, opt-in): another robot's lidar returns this close to
+        #: the centre count too, and no turn is kept while one is (ENRICH seed 1 at 364 s:
+        #: a Husky that had stopped against a standing ANYmal in a doorway turned in
+        #: place, its corner swept the ANYmal's legs away and it fell).
+        self.movers_m = 0.0
 
-    def __call__(self, obs: Observation, xy: np.ndarray, vx: float, vy: float, wz: float
-                 ) -> tuple[float, float, float]:
+    def __call__(self, obs: Observation, xy: np.ndarray, vx: float, vy: float, wz: float,
+                 movers: np.ndarray | None = None) -> tuple[float, float, float]:
         if abs(wz) < self.TURN_WZ or abs(vx) > self.TURN_VX:
             return vx, vy, wz
         ang = self.ANGLES + obs.yaw
         dirs = np.column_stack([np.cos(ang), np.sin(ang)])
         hit = obstacle_at(self.map, xy + dirs * self.RADII[:, None])
+        keep_wz = self.KEEP_WZ
+        if self.movers_m > 0 and movers is not None and len(movers):
+            rel = np.asarray(movers, float) - xy
+            near = rel[np.hypot(rel[:, 0], rel[:, 1]) < self.movers_m]
+            if len(near):
+                # Each near return pushes away along its own bearing.
+                u = near / np.maximum(np.hypot(near[:, 0], near[:, 1]), 1e-6)[:, None]
+                dirs = np.vstack([dirs[hit], u])
+                hit = np.ones(len(dirs), bool)
+                keep_wz = 0.0
         if not hit.any():
             return vx, vy, wz
         away = -dirs[hit].sum(axis=0)
@@ -362,7 +377,7 @@ class TurnClearance:
             return vx, vy, wz  # boxed in all round: the follower and the stuck check decide
         c, s = math.cos(obs.yaw), math.sin(obs.yaw)
         bx, by = (c * away[0] + s * away[1]) / n, (-s * away[0] + c * away[1]) / n
-        keep = float(np.clip(wz, -self.KEEP_WZ, self.KEEP_WZ))
+        keep = float(np.clip(wz, -keep_wz, keep_wz))
         return self.STEP_SPEED * bx, self.STEP_SPEED * by, keep
 
 
@@ -506,6 +521,9 @@ class Navigator:
         self.turn_clearance = TurnClearance(own)
         self.movers = MoverAvoidance(top_yaw_rate)
         self.lateral_cap = LateralCap()
+        #: (xmin, ymin, xmax, ymax, speed) rows: within one, or 0.5 m ahead inside one,
+        #: the forward speed is capped (door sills, cable ramps; set by the agent).
+        self.slow_zones = np.zeros((0, 5))
         self._path_goal: tuple[float, float] | None = None
         self._path_t = -math.inf
         #: Times the robot found itself stuck and backed out (for logs and tests).
@@ -589,12 +607,25 @@ class Navigator:
         if c.status == "reached":
             return Command(), NavStatus.ARRIVED
         vx, wz = self.fan(obs, xy, goal, c.vx, c.wz)
-        vx, vy, wz = self.turn_clearance(obs, xy, vx, c.vy, wz)
+        vx, vy, wz = self.turn_clearance(
+            obs, xy, vx, c.vy, wz, self.movers.movers if self.turn_clearance.movers_m > 0 else None)
         vx, wz, held_by = self.movers(obs, vx, wz)
         if self.movers.held(now, held_by):
             self._detour(now, xy, goal, held_by)
         vx = self.lateral_cap(vx, wz)
+        if len(self.slow_zones):
+            vx = self._slow_zone_cap(obs, xy, vx)
         return Command(vx, vy, wz), NavStatus.MOVING
+
+    def _slow_zone_cap(self, obs: Observation, xy: np.ndarray, vx: float) -> float:
+        """``vx`` capped by the slow zones the robot is in or about to enter."""
+        z = self.slow_zones
+        ahead = xy + 0.5 * np.array([math.cos(obs.yaw), math.sin(obs.yaw)])
+        for p in (xy, ahead):
+            inside = (z[:, 0] <= p[0]) & (p[0] <= z[:, 2]) & (z[:, 1] <= p[1]) & (p[1] <= z[:, 3])
+            if inside.any():
+                vx = min(vx, float(z[inside, 4].min()))
+        return vx
 
     def _detour(self, now: float, xy: np.ndarray, goal: tuple[float, float], other: np.ndarray) -> None:
         """Plan round a robot that has held this one back; if there is no way round, the

@@ -203,6 +203,7 @@ def agent_config(scn: Scenario, entry: RobotEntry, cap: Capabilities, *, planner
         behaviours=dict(mission.behaviours),
         task_sources=tuple(s for s in mission.task_sources if s in robot_task_source_names()),
         comms=comms_config(scn), radiation=radiation_config(scn),
+        slow_zones=slow_zones(scn, world), turn_guard_m=scn.indoor.turn_guard_m if scn.indoor else 0.0,
         kind=entry.kind, path_cost=mission.path_cost, targets=mission.targets,
         map_uplink=(up.period_s, up.max_bytes) if (up := scn.comms.map_uplink) else None,
     )
@@ -228,6 +229,20 @@ def comms_config(scn: Scenario):
     i = scn.indoor
     return CommsConfig(i.good_quality, i.send_quality, i.max_wait_s, i.resend_s,
                        i.connectivity_cell_m)
+
+
+def slow_zones(scn: Scenario, world: World) -> tuple[tuple[float, float, float, float, float], ...]:
+    """Door sills and cable ramps of an indoor world's floor plan, inflated by
+    ``indoor.sill_margin_m``, with ``indoor.sill_speed_mps`` (empty outside indoor missions
+    or with no limit)."""
+    plan = getattr(world, "plan", None)
+    if scn.indoor is None or plan is None or scn.indoor.sill_speed_mps <= 0:
+        return ()
+    from worlds.indoor import floor_features
+
+    m, v = scn.indoor.sill_margin_m, scn.indoor.sill_speed_mps
+    return tuple((b.xmin - m, b.ymin - m, b.xmax + m, b.ymax + m, v)
+                 for b, _h, _shape in floor_features(plan))
 
 
 def radiation_config(scn: Scenario):

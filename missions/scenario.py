@@ -556,6 +556,14 @@ class IndoorSpec(_Strict):
     #: s the mission's end may take for the robots to bring their queued messages back
     #: to mission control (they stop work, go to good coverage, send); 0: none.
     drain_s: NonNeg = 300.0
+    #: m/s, the speed the robots keep to within ``sill_margin_m`` of a door sill or a
+    #: cable ramp of the floor plan (the drawings: Spot trotting over the lab's 3 cm sill
+    #: at 1.3 m/s fell, seed 1); 0: no limit.
+    sill_speed_mps: NonNeg = 0.5
+    sill_margin_m: NonNeg = 0.8
+    #: m, another robot's lidar returns this close stop a robot's turn in place (it steps
+    #: away instead; a Husky turning against a standing ANYmal swept its legs away); 0: off.
+    turn_guard_m: NonNeg = 1.0
 
 
 class Scenario(_Strict):

@@ -623,24 +623,8 @@ def build_indoor(plan: FloorPlan, seed: int = 0, resolution: float = 0.05) -> In
     nx = int(math.ceil((x1 - x0 + 2 * m) / resolution)) + 1
     ny = int(math.ceil((y1 - y0 + 2 * m) / resolution)) + 1
     z = np.zeros((ny, nx))
-    t = plan.wall_thickness_m
-    for d in plan.doorways:
-        if d.threshold_m <= 0:
-            continue
-        (r, side), *_ = _on_wall(plan, d.x, d.y)
-        axis = r.wall(side)[0]
-        half_w, half_t = d.width_m / 2, t / 2
-        box = (WallBox(d.x - half_w, d.y - half_t, d.x + half_w, d.y + half_t) if axis == "h"
-               else WallBox(d.x - half_t, d.y - half_w, d.x + half_t, d.y + half_w))
-        _raise_floor(z, resolution, origin, box, d.threshold_m)
-    for rp in plan.ramps:
-        hl, hw = rp.length_m / 2, rp.width_m / 2
-        if rp.axis == "y":
-            box = WallBox(rp.x - hw, rp.y - hl, rp.x + hw, rp.y + hl)
-            _raise_floor(z, resolution, origin, box, rp.height_m, "ramp", "x")
-        else:
-            box = WallBox(rp.x - hl, rp.y - hw, rp.x + hl, rp.y + hw)
-            _raise_floor(z, resolution, origin, box, rp.height_m, "ramp", "y")
+    for box, height, shape in floor_features(plan):
+        _raise_floor(z, resolution, origin, box, height, *shape)
     grid = HeightGrid(z, resolution, origin)
     walls = wall_boxes(plan)
     hz = plan.wall_height_m / 2
@@ -664,6 +648,31 @@ def build_indoor(plan: FloorPlan, seed: int = 0, resolution: float = 0.05) -> In
     return IndoorWorld("indoor", seed, grid, (), tuple(structures), arena,
                        {"floor": ScalarField(floor, 0.2, origin)}, base, plan=plan,
                        walls=tuple(walls))
+
+
+def floor_features(plan: FloorPlan) -> list[tuple[WallBox, float, tuple[str, ...]]]:
+    """The raised strips of the floor: each door sill (``shape`` ``()``) and cable ramp
+    (``("ramp", axis of its slope)``) as (plan-view box, height, shape)."""
+    out: list[tuple[WallBox, float, tuple[str, ...]]] = []
+    t = plan.wall_thickness_m
+    for d in plan.doorways:
+        if d.threshold_m <= 0:
+            continue
+        (r, side), *_ = _on_wall(plan, d.x, d.y)
+        axis = r.wall(side)[0]
+        half_w, half_t = d.width_m / 2, t / 2
+        box = (WallBox(d.x - half_w, d.y - half_t, d.x + half_w, d.y + half_t) if axis == "h"
+               else WallBox(d.x - half_t, d.y - half_w, d.x + half_t, d.y + half_w))
+        out.append((box, d.threshold_m, ()))
+    for rp in plan.ramps:
+        hl, hw = rp.length_m / 2, rp.width_m / 2
+        if rp.axis == "y":
+            out.append((WallBox(rp.x - hw, rp.y - hl, rp.x + hw, rp.y + hl), rp.height_m,
+                        ("ramp", "x")))
+        else:
+            out.append((WallBox(rp.x - hl, rp.y - hw, rp.x + hl, rp.y + hw), rp.height_m,
+                        ("ramp", "y")))
+    return out
 
 
 def floor_mask(plan: FloorPlan, res: float, origin: tuple[float, float], size: tuple[int, int],

@@ -8,7 +8,7 @@
 name: enrich
 description: ENRICH nuclear-plant analogue indoors, Spot + ANYmal + Husky; radio dead zones, radiation mapping
 seed: 1
-duration_s: 1800
+duration_s: 720             # seed 1 mapped all the floor by 510 s and verified every fixture by 290 s; the drain follows
 world:
   generator: indoor
   resolution_m: 0.05         # a 2 cm door sill and a 4 cm cable ramp are strips of the floor

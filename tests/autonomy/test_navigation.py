@@ -157,3 +157,14 @@ def test_a_robot_that_gets_nowhere_backs_out_and_avoids_the_spot() -> None:
                             keep_out=a.navigator.keep_outs(t_stuck + 1.0))
     dense = np.concatenate([np.linspace(p, q, 30) for p, q in zip(path[:-1], path[1:], strict=True)])
     assert np.hypot(dense[:, 0] - 8.0, dense[:, 1] - 10.0).min() >= nav_mod.TRAP_RADIUS_M - 0.2
+
+
+def test_the_speed_is_capped_in_a_slow_zone_and_just_before_it() -> None:
+    a = _agent()
+    nav = a.navigator
+    obs = Observation(0.0, 0.0, 0.0, 0.0)
+    assert nav._slow_zone_cap(obs, np.zeros(2), 1.2) == 1.2  # no zones: untouched
+    nav.slow_zones = np.array([[0.3, -1.0, 1.0, 1.0, 0.5]])  # a sill 0.3-1.0 m ahead
+    assert nav._slow_zone_cap(obs, np.zeros(2), 1.2) == 0.5  # 0.5 m ahead is in it
+    behind = Observation(0.0, 0.0, 0.0, math.pi)
+    assert nav._slow_zone_cap(behind, np.zeros(2), 1.2) == 1.2  # walking away from it

@@ -47,3 +47,15 @@ def test_clear_ground_or_walking_turns_are_left_alone() -> None:
     tc = TurnClearance(_map_with_rock(-0.5, 0.0))
     assert tc(_obs(0.0), np.zeros(2), 1.0, 0.0, 0.8) == (1.0, 0.0, 0.8)  # walking on
     assert tc(_obs(0.0), np.zeros(2), 0.0, 0.0, 0.1) == (0.0, 0.0, 0.1)  # barely turning
+
+
+def test_another_robot_in_the_sweep_stops_the_turn_only_where_the_guard_is_on() -> None:
+    tc = TurnClearance(_map_with_rock(3.0, 3.0))  # nothing on the map nearby
+    other = np.array([[0.0, 0.6], [0.1, 0.65]])  # a robot's returns on the left
+    # Off (every mission but the indoor ones): the turn goes on as before.
+    assert tc(_obs(0.0), np.zeros(2), 0.0, 0.0, 0.8, other) == (0.0, 0.0, 0.8)
+    tc.movers_m = 1.0
+    vx, vy, wz = tc(_obs(0.0), np.zeros(2), 0.0, 0.0, 0.8, other)
+    assert wz == 0.0 and vy < -0.2  # no turn; a step to the right, away from it
+    far = np.array([[0.0, 1.5]])
+    assert tc(_obs(0.0), np.zeros(2), 0.0, 0.0, 0.8, far) == (0.0, 0.0, 0.8)

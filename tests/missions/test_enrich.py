@@ -63,3 +63,34 @@ def test_lost_counts_messages_by_identity_not_by_totals() -> None:
     assert _lost(missing, 3, left) == 0
     assert _lost(missing, 3, None) == -1  # the old count, kept where outboxes are not read
     assert _lost([("spot", 4), ("husky", 9)], 2, left) == 1  # husky 9: gone from both
+
+
+def test_enrich_slows_the_robots_at_every_sill_and_ramp_and_guards_their_turns() -> None:
+    from missions.build import build_world, slow_zones
+
+    scn = load_scenario("enrich")
+    world = build_world(scn)
+    zones = slow_zones(scn, world)
+    plan = world.plan
+    n_sills = sum(1 for d in plan.doorways if d.threshold_m > 0)
+    assert len(zones) == n_sills + len(plan.ramps) and all(z[4] == 0.5 for z in zones)
+    # The lab's 3 cm sill (x = 24, y = 10.5) lies inside one.
+    assert any(z[0] < 24.0 < z[2] and z[1] < 10.5 < z[3] for z in zones)
+    assert scn.indoor.turn_guard_m == 1.0
+    esric = load_scenario("esric")
+    assert slow_zones(esric, build_world(esric)) == () and esric.indoor is None
+
+
+def test_the_enrich_floor_is_one_connected_region() -> None:
+    # Every floor cell can be reached from the entry hall through the doorways, so the
+    # "floor" term's share is a share of the reachable floor.
+    import numpy as np
+    from scipy import ndimage
+
+    from missions.build import build_world
+
+    world = build_world(load_scenario("enrich"))
+    floor = world.fields["floor"]
+    mask = np.asarray(floor.values) >= 0.5
+    _lab, n = ndimage.label(mask)
+    assert n == 1
