@@ -182,6 +182,8 @@ class AgentConfig:
     slow_zones: tuple[tuple[float, float, float, float, float], ...] = ()
     #: m, other robots' lidar returns this close stop a turn in place (0: off).
     turn_guard_m: float = 0.0
+    #: Whether the robot walks (it can step sideways) or drives (``vy`` is ignored).
+    legged: bool = True
     kind: str = ""
     path_cost: str = DEFAULT_PATH_COST
     targets: str = DEFAULT_TARGETS

@@ -204,7 +204,7 @@ def agent_config(scn: Scenario, entry: RobotEntry, cap: Capabilities, *, planner
         task_sources=tuple(s for s in mission.task_sources if s in robot_task_source_names()),
         comms=comms_config(scn), radiation=radiation_config(scn),
         slow_zones=slow_zones(scn, world), turn_guard_m=scn.indoor.turn_guard_m if scn.indoor else 0.0,
-        kind=entry.kind, path_cost=mission.path_cost, targets=mission.targets,
+        legged=cap.legged, kind=entry.kind, path_cost=mission.path_cost, targets=mission.targets,
         map_uplink=(up.period_s, up.max_bytes) if (up := scn.comms.map_uplink) else None,
     )
 

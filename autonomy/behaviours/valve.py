@@ -11,7 +11,9 @@ fixture's (x, y) in plan view; its params may say where to stand:
   stands out of the face; else :data:`STANDOFF`);
 * ``turns`` — the valve's turns to close, for the give-up time only.
 
-Steps: stow the arm, go to the stand-off, face the fixture, then the manipulation itself —
+Steps: stow the arm, go to the stand-off, settle on it (:class:`Settle`: the path follower
+counts a goal reached 0.3 m out, and a Husky 0.19 m further from the panel than its
+stand-off never closed the coolant valve), face the fixture, then the manipulation itself —
 one arm command (``ArmPose("turn_valve", (x, y))``) held until the robot's arm reports it
 reached, which for this pose means *the valve's joint read closed* (the button's read
 pressed) and the tool is back out (``robots/manipulation.py``); no time is waited. Then
@@ -87,6 +89,36 @@ def stand_off(task: Task, obs: Observation, kind: str = "") -> tuple[float, floa
     return xy(p - d * u)
 
 
+#: m, how close :class:`Settle` brings the base to the stand-off; m/s, its top speed; s,
+#: how long it may try.
+SETTLE_TOL_M = 0.05
+SETTLE_SPEED = 0.15
+SETTLE_S = 12.0
+
+
+class Settle(Step):
+    """Close the last decimetres to the stand-off ``goal`` by a slow straight move (the
+    navigator's follower stops within 0.3 m of a path's end). A legged robot steps there
+    in its body frame; a wheeled one only along its heading (it faced the panel coming
+    in). Over within ``SETTLE_TOL_M``, or after ``SETTLE_S``."""
+
+    def __init__(self, goal: tuple[float, float]) -> None:
+        super().__init__()
+        self.goal = goal
+
+    def step(self, ctx: BehaviourContext, obs: Observation) -> Command | None:
+        dx, dy = self.goal[0] - obs.x, self.goal[1] - obs.y
+        c, s = math.cos(obs.yaw), math.sin(obs.yaw)
+        bx, by = c * dx + s * dy, -s * dx + c * dy
+        if not ctx.config.legged:
+            by = 0.0
+        dist = math.hypot(bx, by)
+        if dist <= SETTLE_TOL_M or obs.now - self.t0 > SETTLE_S:
+            return None
+        v = min(SETTLE_SPEED, 0.8 * dist) / dist
+        return Command(vx=v * bx, vy=v * by)
+
+
 class Manipulate(Step):
     """Hold one fixture arm command until the arm reports the joint verified.
 
@@ -154,9 +186,11 @@ class FixtureBehaviour(Behaviour):
         pose, kind = _WORK[self.work]
         point = (float(task.x), float(task.y))
         work = Manipulate(pose, point, give_up_after(task))
+        stand = stand_off(task, obs, config.kind)
         return [
             ArmTo("stowed"),
-            GoTo(stand_off(task, obs, config.kind), tol=0.15),
+            GoTo(stand, tol=0.15),
+            Settle(stand),
             Face(point),
             work,
             ArmTo("stowed"),

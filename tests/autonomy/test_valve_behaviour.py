@@ -4,6 +4,7 @@ never does, and give up at once on a robot without an arm."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -12,7 +13,14 @@ import pytest
 
 from autonomy.agent import AgentConfig
 from autonomy.behaviours import DEFAULT_BEHAVIOURS, ArmTo, Execution, Face, GoTo, make_behaviour
-from autonomy.behaviours.valve import GIVE_UP_BASE_S, Manipulate, give_up_after, stand_off
+from autonomy.behaviours.valve import (
+    GIVE_UP_BASE_S,
+    SETTLE_TOL_M,
+    Manipulate,
+    Settle,
+    give_up_after,
+    stand_off,
+)
 from autonomy.messages import Command, Observation
 from autonomy.navigator import NavStatus
 from autonomy.tasks import Task, kind_names
@@ -79,12 +87,13 @@ def test_the_kinds_and_their_behaviours_are_registered() -> None:
 def test_steps_stow_stand_off_face_work_stow(name: str, pose: str) -> None:
     task = _task("valve" if name == "turn_valve" else "button", normal=math.pi, standoff=0.9)
     steps = make_behaviour(name).build(task, Observation(0.0, 2.0, 10.0, 0.0), _config())
-    assert [type(s).__name__ for s in steps] == ["ArmTo", "GoTo", "Face", "Manipulate", "ArmTo",
-                                                 "_Report"]
+    assert [type(s).__name__ for s in steps] == ["ArmTo", "GoTo", "Settle", "Face", "Manipulate",
+                                                 "ArmTo", "_Report"]
     assert isinstance(steps[0], ArmTo) and steps[0].pose == "stowed"
     assert isinstance(steps[1], GoTo) and steps[1].goal == pytest.approx((7.1, 10.0))
-    assert isinstance(steps[2], Face) and steps[2].point == (8.0, 10.0)
-    assert isinstance(steps[3], Manipulate) and steps[3].pose == pose
+    assert isinstance(steps[2], Settle) and steps[2].goal == pytest.approx((7.1, 10.0))
+    assert isinstance(steps[3], Face) and steps[3].point == (8.0, 10.0)
+    assert isinstance(steps[4], Manipulate) and steps[4].pose == pose
 
 
 def test_stand_off_follows_the_panel_normal_else_the_approach() -> None:
@@ -154,3 +163,27 @@ def test_a_robot_without_an_arm_gives_it_up_at_once() -> None:
     asked = _run(ctx, arm_reached_after=0.0, seconds=2.0)
     assert ctx.outcome == ("gave up", "no arm")
     assert all(p is None for p in asked.values())
+
+
+@pytest.mark.parametrize("legged", [True, False])
+def test_settle_closes_the_gap_the_follower_leaves_at_the_stand_off(legged: bool) -> None:
+    # The follower stops 0.3 m out; the robot here is 0.19 m short along its heading (+y,
+    # facing the panel) and 0.13 m aside. Legged: it steps onto the stand-off; wheeled:
+    # it closes the distance along its heading and leaves the sideways part.
+    ctx = FakeRobot(_task())
+    ctx.config = dataclasses.replace(ctx.config, legged=legged)
+    goal = (11.2, 12.4)
+    st = Settle(goal)
+    x, y, yaw, t = 11.33, 12.21, math.pi / 2, 0.0
+    st.t0 = 0.0
+    while (cmd := st.step(ctx, Observation(t, x, y, yaw))) is not None and t < 30.0:
+        assert math.hypot(cmd.vx, cmd.vy) <= 0.15 + 1e-9  # slow
+        x += (cmd.vx * math.cos(yaw) - cmd.vy * math.sin(yaw)) * 0.25
+        y += (cmd.vx * math.sin(yaw) + cmd.vy * math.cos(yaw)) * 0.25
+        t += 0.25
+    assert t < 12.0  # done, not timed out
+    assert abs(y - goal[1]) <= SETTLE_TOL_M
+    if legged:
+        assert math.hypot(x - goal[0], y - goal[1]) <= SETTLE_TOL_M
+    else:
+        assert x == pytest.approx(11.33, abs=1e-6)
