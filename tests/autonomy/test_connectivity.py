@@ -259,3 +259,47 @@ def test_a_strip_of_good_readings_gives_a_comm_point_away_from_the_doorway() -> 
         m.record(ix + 0.5, 1.5, 1.0 if ix < 8 else 0.0)
     p = m.nearest_good(12.0, 1.5, 0.3, interior_m=2.0)
     assert p == (6.5, 1.5)  # its cell 2 m from the first bad one (x 8-9)
+
+
+def test_a_trip_given_up_is_replaced_by_one_to_another_good_place() -> None:
+    # The first trip's goal becomes unreachable for minutes once given up (the planner's
+    # blacklist); the robot must not wait that out with its messages.
+    net = SimNetwork(np.random.default_rng(0), LinkParams(latency_s=0.0, bandwidth_Bps=1e6),
+                     LinkParams(latency_s=0.0, bandwidth_Bps=1e6))
+    mc = net.add_node("mc", (1.0, 10.0))
+    a = _agent(net)
+    x, y, yaw, dt = 2.0, 10.0, 0.0, 0.25
+    arrivals: list[float] = []
+
+    def tick(now: float, first: bool = False) -> None:
+        nonlocal x, y, yaw
+        obs = Observation(now, x, y, yaw, scan_points=_flat_scan() if first else None,
+                          sensor_origin=np.array([x, y, 0.5]) if first else None, link=_link(x))
+        a.perceive(obs)
+        if first:
+            a.share.refresh_local()
+        cmd = a.decide(obs)
+        net.advance(now)
+        arrivals.extend(now for _ in _outbox_frames(mc.receive()))
+        yaw += cmd.wz * dt
+        x += (cmd.vx * math.cos(yaw) - cmd.vy * math.sin(yaw)) * dt
+        y += (cmd.vx * math.sin(yaw) + cmd.vy * math.cos(yaw)) * dt
+
+    for k in range(12):  # the west side measured good from x = 2 to 4.75
+        tick(k * dt, first=(k == 0))
+        x += 0.25
+    x, t = 15.0, 3.0
+    a.send_to_mc("result", b'{"kind": "test"}', t, urgent=True)
+    gave_up = None
+    while t < 120.0 and not arrivals:
+        tick(t)
+        t += dt
+        ex = a.execution
+        if gave_up is None and ex is not None and ex.task.kind == "return_to_comm" and x < 12.0:
+            gave_up = t
+            a.give_up(t, "no progress / no path")
+    trips = [tk for tk in a.node.db.tasks if tk.kind == "return_to_comm"]
+    assert gave_up is not None and len(trips) >= 2, trips
+    first, second = sorted(trips, key=lambda tk: int(tk.id.split(":")[1]))[:2]
+    assert math.dist((first.x, first.y), (second.x, second.y)) >= 0.3  # another place
+    assert arrivals and arrivals[0] - gave_up < 30.0  # not after the 180 s hold
