@@ -351,6 +351,13 @@ class TurnClearance:
 
     def __init__(self, gmap: GridMap) -> None:
         self.map = gmap
+        #: Other robots' lidar returns this close to the centre count as in the sweep, m
+        #: (0: off). Indoor missions widen it (``indoor.turn_guard_m``).
+        self.movers_m = self.MOVER_RADIUS
+        #: Whether no turn at all is kept while another robot is in the sweep (indoor
+        #: missions): ENRICH seed 1 at 364 s, a Husky stopped against a standing ANYmal in a
+        #: doorway turned in place, its corner swept the ANYmal's legs away and it fell.
+        self.hold_turn_near_movers = False
 
     def __call__(self, obs: Observation, xy: np.ndarray, vx: float, vy: float, wz: float,
                  movers: np.ndarray | None = None) -> tuple[float, float, float]:
@@ -360,11 +367,11 @@ class TurnClearance:
         dirs = np.column_stack([np.cos(ang), np.sin(ang)])
         hit = obstacle_at(self.map, xy + dirs * self.RADII[:, None])
         near = np.zeros((0, 2))
-        if movers is not None and len(movers):
+        if self.movers_m > 0 and movers is not None and len(movers):
             rel = np.asarray(movers, dtype=np.float64)[:, :2] - xy
             dist = np.hypot(rel[:, 0], rel[:, 1])
-            close = (dist < self.MOVER_RADIUS) & (dist > 1e-6)
-            near = rel[close] / dist[close, None]
+            close = (dist < self.movers_m) & (dist > 1e-6)
+            near = rel[close] / dist[close, None]  # each near return pushes along its bearing
         if not hit.any() and not len(near):
             return vx, vy, wz
         away = -dirs[hit].sum(axis=0) - near.sum(axis=0)
@@ -373,7 +380,8 @@ class TurnClearance:
             return vx, vy, wz  # boxed in all round: the follower and the stuck check decide
         c, s = math.cos(obs.yaw), math.sin(obs.yaw)
         bx, by = (c * away[0] + s * away[1]) / n, (-s * away[0] + c * away[1]) / n
-        keep = float(np.clip(wz, -self.KEEP_WZ, self.KEEP_WZ))
+        keep_wz = 0.0 if len(near) and self.hold_turn_near_movers else self.KEEP_WZ
+        keep = float(np.clip(wz, -keep_wz, keep_wz))
         return self.STEP_SPEED * bx, self.STEP_SPEED * by, keep
 
 
@@ -517,6 +525,9 @@ class Navigator:
         self.turn_clearance = TurnClearance(own)
         self.movers = MoverAvoidance(top_yaw_rate)
         self.lateral_cap = LateralCap()
+        #: (xmin, ymin, xmax, ymax, speed) rows: within one, or 0.5 m ahead inside one,
+        #: the forward speed is capped (door sills, cable ramps; set by the agent).
+        self.slow_zones = np.zeros((0, 5))
         self._path_goal: tuple[float, float] | None = None
         self._path_t = -math.inf
         #: Times the robot found itself stuck and backed out (for logs and tests).
@@ -605,7 +616,19 @@ class Navigator:
         if self.movers.held(now, held_by):
             self._detour(now, xy, goal, held_by)
         vx = self.lateral_cap(vx, wz)
+        if len(self.slow_zones):
+            vx = self._slow_zone_cap(obs, xy, vx)
         return Command(vx, vy, wz), NavStatus.MOVING
+
+    def _slow_zone_cap(self, obs: Observation, xy: np.ndarray, vx: float) -> float:
+        """``vx`` capped by the slow zones the robot is in or about to enter."""
+        z = self.slow_zones
+        ahead = xy + 0.5 * np.array([math.cos(obs.yaw), math.sin(obs.yaw)])
+        for p in (xy, ahead):
+            inside = (z[:, 0] <= p[0]) & (p[0] <= z[:, 2]) & (z[:, 1] <= p[1]) & (p[1] <= z[:, 3])
+            if inside.any():
+                vx = min(vx, float(z[inside, 4].min()))
+        return vx
 
     def _detour(self, now: float, xy: np.ndarray, goal: tuple[float, float], other: np.ndarray) -> None:
         """Plan round a robot that has held this one back; if there is no way round, the

@@ -57,3 +57,15 @@ def test_another_robot_beside_turns_a_spin_into_a_step_away() -> None:
     assert vy < -0.2 and abs(vx) < 0.1 and abs(wz) <= TurnClearance.KEEP_WZ
     far = husky + np.array([0.0, 1.0])
     assert tc(_obs(0.0), np.zeros(2), 0.0, 0.0, 0.6, far) == (0.0, 0.0, 0.6)
+
+
+def test_indoors_another_robot_in_the_sweep_stops_the_turn() -> None:
+    tc = TurnClearance(_map_with_rock(3.0, 3.0))  # nothing on the map nearby
+    other = np.array([[0.0, 0.9], [0.1, 0.95]])  # a robot's returns 0.9 m on the left
+    # Outdoors (the 0.75 m guard) the turn goes on as before.
+    assert tc(_obs(0.0), np.zeros(2), 0.0, 0.0, 0.8, other) == (0.0, 0.0, 0.8)
+    tc.movers_m, tc.hold_turn_near_movers = 1.0, True  # what indoor.turn_guard_m sets
+    vx, vy, wz = tc(_obs(0.0), np.zeros(2), 0.0, 0.0, 0.8, other)
+    assert wz == 0.0 and vy < -0.2  # no turn; a step to the right, away from it
+    far = np.array([[0.0, 1.5]])
+    assert tc(_obs(0.0), np.zeros(2), 0.0, 0.0, 0.8, far) == (0.0, 0.0, 0.8)
