@@ -247,15 +247,18 @@ def _print_table(s: dict) -> None:
     for name, r in s["robots"].items():
         done = ", ".join(f"{k} {v}" for k, v in sorted(r["tasks_done"].items())) or "-"
         rows.append([name, f"{r['distance_m']:.0f} m", f"{100 * r['area_share']:.0f} %",
-                     f"{100 * r['battery_min']:.0f} %", str(r["falls"]), done])
-    print(format_table(rows, ["robot", "walked", "area share", "battery min", "falls", "tasks done"]))
+                     f"{100 * r['battery_min']:.0f} %", str(r["falls"]), str(r.get("slips", "-")), done])
+    print(format_table(rows, ["robot", "walked", "area share", "battery min", "falls", "slips",
+                              "tasks done"]))
     _print_time_budget(s)
     t, cm, rel = s["tasks"], s["comms"], s["reliability"]
     sc = s.get("science")  # a mission without the science term (indoor) prints no line
     if sc is not None:
         print(f"science: ground samples {sc['ground_samples']} (grid at 35 min "
               f"{f(sc['ground_grid_fraction_at_35min'], 2)}), deposit IoU {f(sc['deposit_iou'], 2)}, "
-              f"rocks found {sc['rocks_found']}, confirmed {sc['rocks_confirmed']}, analysed {sc['rocks_analysed']}")
+              f"rocks found {sc['rocks_found']}, confirmed {sc['rocks_confirmed']}, analysed {sc['rocks_analysed']}; "
+              f"science rocks seen {sc['science_seen']}/{sc['science_targets']}, "
+              f"80 % of them by {f(sc['t80_science_s'])} s")
     print(f"tasks: created {sum(t['created'].values())}, done {sum(t['done'].values())}, lost {t['lost']}, "
           f"duplicated work {t['duplicated_work_s']:.0f} s, walk {t.get('duplicated_walk_m', 0):.0f} m; "
           f"comms: {cm['messages']} messages, "

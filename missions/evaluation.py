@@ -255,6 +255,8 @@ def robots_term(rec: RunRecord) -> dict:
             # must not read as damage.
             "healthy_fraction": round(s.healthy_s / s.health_time_s, 4) if s.health_time_s > 0 else None,
             "falls": s.falls,
+            # Loaded feet that slid (missions/slips.py), not swing feet scuffing.
+            "slips": s.slips.count,
             "recoveries": s.recoveries,
             "time_down_s": round(s.down_s, 1),
             "alive": s.alive,
@@ -327,6 +329,46 @@ def science_term(rec: RunRecord) -> dict:
         "rocks_truly_science": sum(1 for dd in decisions if dd.truth),
         "rocks_analysed": len(analysed),
         "science_rocks_in_world": sum(1 for rk in rec.world.rocks if rk.science),
+        **science_seen(rec),
+    }
+
+
+def science_seen(rec: RunRecord) -> dict:
+    """When the team first saw each science rock in the arena: the earliest first-seen time
+    (the coverage tracker's, at its 5 s updates, over every robot's own map) of the map
+    cells within the rock's radius plus one cell of its centre.
+
+    ``t80_science_s`` is the time 80 % of the science rocks in the arena had been seen (None:
+    never); the novelty target generator is meant to bring it earlier.
+    """
+    cov = rec.coverage
+    spec = cov.spec
+    first: list[float] = []
+    for rk in rec.world.rocks:
+        if not rk.science:
+            continue
+        c = np.asarray(rk.center[:2], np.float64)
+        iy, ix = spec.cell_of(c)
+        if not (spec.contains_cell(iy, ix)[0] and cov.arena_mask[iy[0], ix[0]]):
+            continue
+        k = int(np.ceil(rk.radius / spec.resolution)) + 1
+        y0, x0 = max(int(iy[0]) - k, 0), max(int(ix[0]) - k, 0)
+        y1, x1 = min(int(iy[0]) + k + 1, spec.shape[0]), min(int(ix[0]) + k + 1, spec.shape[1])
+        gy, gx = np.mgrid[y0:y1, x0:x1]
+        ctr = spec.center_of(gy.ravel(), gx.ravel())
+        near = np.hypot(*(ctr - c).T) <= rk.radius + spec.resolution
+        ts = cov.first_seen_t[gy.ravel()[near], gx.ravel()[near]].astype(np.float64)
+        ts = ts[~np.isnan(ts)]
+        first.append(float(ts.min()) if len(ts) else float("nan"))
+    f = np.asarray(first, np.float64)
+    n = len(f)
+    got = np.sort(f[~np.isnan(f)])
+    k80 = int(np.ceil(0.8 * n))
+    return {
+        "science_targets": n,
+        "science_seen": len(got),
+        "science_median_first_seen_s": round(float(np.median(got)), 1) if len(got) else None,
+        "t80_science_s": round(float(got[k80 - 1]), 1) if n and len(got) >= k80 else None,
     }
 
 

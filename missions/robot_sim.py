@@ -28,6 +28,7 @@ from autonomy.messages import (
     Result,
     RockComposition,
 )
+from missions.slips import StanceSlips
 from robots.base import Capabilities
 from sim.battery import Battery
 from sim.camera import ContextCamera, encode_image
@@ -157,6 +158,8 @@ class RobotSim:
         self.healthy_s = 0.0
         self.health_min = 1.0
         self.falls = 0
+        #: Stance slips (loaded feet sliding: missions/slips.py), read at bookkeeping.
+        self.slips = StanceSlips(m, self.handle.prefix, self.handle.base_body)
         self.recoveries = 0
         self.down_s = 0.0  # time spent fallen (a recovered fall is a delay, not a loss)
         self.was_fallen = False
@@ -355,6 +358,8 @@ class RobotSim:
             self.down_s += dt
             self._down_since = self._down_since + dt if self.was_fallen else dt
         self.was_fallen = fallen
+        if self.alive:
+            self.slips.update(m, d, fallen)
         # Down for good: the body could not right itself (or cannot try: the Husky).
         lost = fallen and bool(getattr(h.controller, "gave_up", True))
         if not self.alive:
