@@ -257,6 +257,8 @@ def robots_term(rec: RunRecord) -> dict:
             "falls": s.falls,
             # Loaded feet that slid (missions/slips.py), not swing feet scuffing.
             "slips": s.slips.count,
+            # Cautious slowdown episodes (None: off, or a kind without one).
+            "caution_triggers": getattr(getattr(s.handle.controller, "caution", None), "triggers", None),
             "recoveries": s.recoveries,
             "time_down_s": round(s.down_s, 1),
             "alive": s.alive,

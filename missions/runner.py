@@ -65,7 +65,8 @@ from missions.robot_sim import (  # noqa: F401  (re-exported: tests and docs nam
     SensingCounts,
     SharedCamera,
 )
-from missions.scenario import Scenario, ScenarioError, SwapSpec, check_swap_time
+from missions.scenario import Scenario, ScenarioError, SwapSpec, caution_params, check_swap_time
+from robots.quadruped.caution import Caution
 from sim.faults import FaultInjector
 from sim.instruments import Instruments
 from sim.recorder import Recorder, mission_blueprint
@@ -266,6 +267,8 @@ class Mission:
                                           acfg.radiation.sensitivity if acfg.radiation else 3.0)
             ledger = self.ledgers[entry.name] = AgentLedger(entry.name, explorer=acfg.explorer)
             self.robots.append(_Robot(entry.name, sim, agent, ledger))
+            if entry.caution:
+                self._set_caution(self.robots[-1], True)
 
     def _agent_factory(self):
         """``(name, config, transport) -> agent``: a RobotAgent here, or the proxy of one in
@@ -444,8 +447,24 @@ class Mission:
         """A scheduled swap: the named part of one robot (or every live one) changes now."""
         for r in self.robots:
             if (sw.robot is None or r.name == sw.robot) and r.alive:
-                r.agent.swap(sw.part, sw.to, t)
+                if sw.part == "caution":
+                    self._set_caution(r, sw.to == "on", t)
+                else:
+                    r.agent.swap(sw.part, sw.to, t)
         self._log(t, "swap", f"{sw.robot or 'every robot'}: {sw.part} -> {sw.to}")
+
+    def _set_caution(self, r: _Robot, on: bool, t: float | None = None) -> None:
+        """The cautious slowdown of one robot's low-level control on (its kind's ``CAUTION``,
+        fresh state) or off; kinds without one are left as they are."""
+        params = caution_params(r.sim.kind)
+        ctrl = r.sim.handle.controller
+        if params is None or not hasattr(ctrl, "caution"):
+            return
+        was = ctrl.caution is not None
+        ctrl.caution = Caution(params) if on else None
+        if t is not None:
+            self._log(t, "swap", f"{r.name} swapped caution {'on' if was else 'off'} -> "
+                      f"{'on' if on else 'off'}")
 
     def _others(self, r: _Robot) -> list:
         """The other robots, as this one's sensors see them."""

@@ -178,6 +178,19 @@ class RobotEntry(_Strict):
     #: Probability that its terrain classifier mislabels a ground hit (worlds with a
     #: ground-type map only; :mod:`autonomy.ground_classifier`).
     ground_confusion: Frac = 0.1
+    #: The cautious slowdown in its low-level control (issue 13 item 6:
+    #: ``robots/quadruped/caution.py``, with its kind's ``CAUTION`` thresholds); only kinds
+    #: that declare one.
+    caution: bool = False
+
+    @field_validator("caution")
+    @classmethod
+    def _has_caution(cls, on: bool, info: ValidationInfo) -> bool:
+        kind = info.data.get("kind")
+        if on and kind is not None and caution_params(kind) is None:
+            raise ValueError(f"a {kind} has no cautious slowdown; kinds with one: "
+                             f"{', '.join(caution_kinds())}")
+        return on
 
     @field_validator("type_values")
     @classmethod
@@ -465,8 +478,42 @@ def _targets(name: str) -> str:
     return name
 
 
-#: The parts a scheduled swap may change, and the check of each one's names.
-SWAPPABLE_PARTS = {"path_cost": _path_cost, "targets": _targets}
+def caution_params(kind: str):
+    """The cautious slowdown's parameters a robot kind declares (``CAUTION`` in its package
+    or its ``constants``), or None: its controller has none."""
+    import importlib
+
+    from robots import registry
+
+    entry = registry.ROBOTS.get(kind)
+    if entry is None:
+        return None
+    mod = importlib.import_module(entry) if isinstance(entry, str) else entry
+    params = getattr(mod, "CAUTION", None)
+    if params is None and isinstance(entry, str):
+        try:
+            params = getattr(importlib.import_module(f"{entry}.constants"), "CAUTION", None)
+        except ImportError:
+            params = None
+    return params
+
+
+def caution_kinds() -> list[str]:
+    """The robot kinds whose controller has a cautious slowdown."""
+    from robots import registry
+
+    return [k for k in registry.names() if caution_params(k) is not None]
+
+
+def _caution(name: str) -> str:
+    if name not in ("on", "off"):
+        raise ValueError(f"unknown caution setting {name!r}; expected one of: on, off")
+    return name
+
+
+#: The parts a scheduled swap may change, and the check of each one's names. ``caution``
+#: is the low-level control's (the sim side of the robot), the others the autonomy's.
+SWAPPABLE_PARTS = {"path_cost": _path_cost, "targets": _targets, "caution": _caution}
 
 TaskSourceName = Annotated[str, AfterValidator(_task_source)]
 PathCostName = Annotated[str, AfterValidator(_path_cost)]
@@ -482,8 +529,9 @@ class SwapSpec(_Strict):
 
     Attributes:
         at_s: Sim time of the swap (before the mission's end).
-        part: Which part: ``path_cost`` or ``targets``.
-        to: The registered name to swap in.
+        part: Which part: ``path_cost``, ``targets`` or ``caution`` (the low-level
+            control's cautious slowdown; a swap to every robot skips kinds without one).
+        to: The registered name to swap in (``on`` / ``off`` for ``caution``).
         robot: One robot of the team, or None: every robot.
     """
 
@@ -491,6 +539,12 @@ class SwapSpec(_Strict):
     part: str
     to: str
     robot: str | None = None
+
+    @field_validator("to", mode="before")
+    @classmethod
+    def _yaml_switch(cls, v: object) -> object:
+        # YAML reads a bare on / off as a boolean (the caution switch's names).
+        return {True: "on", False: "off"}.get(v, v) if isinstance(v, bool) else v
 
     @model_validator(mode="after")
     def _known(self) -> SwapSpec:
@@ -613,6 +667,11 @@ class Scenario(_Strict):
         for i, sw in enumerate(self.mission.swaps):
             if sw.robot is not None and sw.robot not in names:
                 raise ValueError(f"mission.swaps[{i}].robot: {sw.robot!r} is not in the team {names}")
+            if sw.part == "caution" and sw.robot is not None:
+                kind = next(r.kind for r in self.team if r.name == sw.robot)
+                if caution_params(kind) is None:
+                    raise ValueError(f"mission.swaps[{i}].robot: {sw.robot!r} (a {kind}) has no "
+                                     "cautious slowdown")
             check_swap_time(i, sw.at_s, self.duration_s)
         return self
 

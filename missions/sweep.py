@@ -20,8 +20,8 @@ import yaml
 
 # The key figures of a run, in table order; timing figures last (they are not results: they
 # differ from run to run and engine to engine, everything else is a function of the inputs).
-FIGURES = ("t99_s", "t95_s", "coverage_final", "falls", "lost", "double_owned",
-           "rocks_analysed")
+FIGURES = ("t99_s", "t95_s", "coverage_final", "falls", "slips", "t80_science_s", "lost",
+           "double_owned", "rocks_analysed")
 TIMING = ("real_time_factor", "wall_s")
 
 
@@ -104,6 +104,8 @@ def run_point(mission: str, overrides: list[str], seed: int, duration: float | N
     return {
         "t99_s": c["t99_s"], "t95_s": c["t95_s"], "coverage_final": c["final"],
         "falls": sum(r["falls"] for r in s["robots"].values()),
+        "slips": sum(r.get("slips", 0) for r in s["robots"].values()),
+        "t80_science_s": s.get("science", {}).get("t80_science_s"),
         "lost": rel["lost"], "double_owned": rel["double_owned"],
         "rocks_analysed": s["science"]["rocks_analysed"],
         "physics_diverged": s.get("physics_diverged"),

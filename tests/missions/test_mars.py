@@ -49,6 +49,29 @@ def test_a_run_that_swaps_at_t_equals_the_run_that_does_not_until_t() -> None:
                for p in (r.agent.parts for r in plain.robots))
 
 
+@pytest.mark.parametrize("part, start, to", [
+    ("path_cost", "risk_aware", "shortest"), ("targets", "novelty", "frontier"), ("caution", "off", "on")])
+def test_each_part_swapped_alone_leaves_the_run_as_it_was_until_the_swap(part: str, start: str, to: str) -> None:
+    base = [] if part == "caution" else [f"mission.{part}={start}"]
+    swap = f"mission.swaps=[{{at_s: 6.0, part: {part}, to: {to}}}]"
+    plain, a = _trace(base, 9.0)
+    swapped, b = _trace([*base, swap], 9.0)
+    t = 6.0 - 1e-6
+    before = [s for s in a if s[0] < t]
+    assert len(before) >= 10 and before == [s for s in b if s[0] < t]
+    assert [e for e in plain.events if e[0] < t] == [e for e in swapped.events if e[0] < t]
+    swaps = [e for e in swapped.events if e[1] == "swap"]
+    # One line per robot that has the part (the hexapod has no caution), one for the schedule.
+    assert len(swaps) == 1 + (2 if part == "caution" else len(swapped.robots))
+    if part == "caution":
+        assert [getattr(r.sim.handle.controller, "caution", None) is not None
+                for r in swapped.robots] == [True, True, False]
+    else:
+        assert all(r.agent.parts[part] == to for r in swapped.robots)
+    rel = swapped.checker.report(swapped.runner.time)
+    assert rel["lost"] == 0 and rel["double_owned"] == 0
+
+
 def test_the_team_stands_on_the_landing_zone_and_classifies_its_ground() -> None:
     m, trace = _trace([], 4.0)
     assert not [e for e in m.events if e[1] == "fall"]
@@ -75,7 +98,12 @@ def test_the_team_stands_on_the_landing_zone_and_classifies_its_ground() -> None
     ("mission.targets=curiosity",
      "mission.targets: unknown target generator 'curiosity'; expected one of: frontier, novelty"),
     ("mission.swaps=[{at_s: 10, part: planner, to: greedy}]",
-     "mission.swaps[0]: part: unknown part 'planner'; expected one of: path_cost, targets"),
+     "mission.swaps[0]: part: unknown part 'planner'; expected one of: path_cost, targets, caution"),
+    ("mission.swaps=[{at_s: 10, part: caution, to: maybe}]",
+     "mission.swaps[0]: to: unknown caution setting 'maybe'; expected one of: on, off"),
+    ("mission.swaps=[{at_s: 10, part: caution, to: on, robot: walker}]",
+     "mission.swaps[0].robot: 'walker' (a hexapod) has no cautious slowdown"),
+    ("team[2].caution=true", "team[2].caution: a hexapod has no cautious slowdown; kinds with one: anymal, spot"),
     ("mission.swaps=[{at_s: 10, part: path_cost, to: fastest}]",
      "mission.swaps[0]: to: unknown path cost 'fastest'"),
     ("mission.swaps=[{at_s: 99999, part: path_cost, to: risk_aware}]",
