@@ -65,17 +65,22 @@ class RiskProfile:
     prior: tuple[float, float, float, float] = (0.3, 0.4, 0.1, 0.2)
 
 
-#: Per robot kind (estimates from the kinds' constants, not measurements): the quadrupeds
-#: trot, so sand and slope cost them most; a six-legged walker is slow and sure-footed
-#: (statically stable gaits: little slip, little fall risk); wheels slip on sand.
+#: Per robot kind (estimates from the kinds' constants, not measurements, except the
+#: hexapod's slopes): the quadrupeds trot, so sand and slope cost them most; wheels slip on
+#: sand. The hexapod was thought sure-footed, but measured walking across slopes (mars3,
+#: /tmp drive across a side slope then standing, μ of the tile): upright on bedrock to 22°,
+#: on gravel (0.7) to 14° (slid 1.9 m at 18°, fell at 22°), on gully floor (0.6) to 12° (slid
+#: 2.8 m at 14°), on sand (0.5) to 12° (slid 1.5-3.7 m and fell at 14-22°): its sprawled legs
+#: load the downhill feet sideways to the friction limit. Hence sand and fines cost it as
+#: much as a quadruped, and its fall slope is 16°.
 RISK_PROFILES: dict[str, RiskProfile] = {
     "default": RiskProfile(),
     "spot": RiskProfile(),
     "anymal": RiskProfile(fall_slope_deg=24.0),
     "husky": RiskProfile(speed=(1.0, 0.9, 0.85, 0.5), slip=(0.05, 0.2, 0.4, 1.0),
                          fall_slope_deg=20.0, rough_ref_m=0.04),
-    "hexapod": RiskProfile(speed=(1.0, 0.95, 0.95, 0.85), slip=(0.02, 0.1, 0.15, 0.4),
-                           fall_slope_deg=35.0, rough_ref_m=0.08, weight=1.5),
+    "hexapod": RiskProfile(speed=(1.0, 0.95, 0.95, 0.85), slip=(0.02, 0.2, 0.4, 1.0),
+                           slip_slope_deg=10.0, fall_slope_deg=16.0, rough_ref_m=0.08),
 }
 
 

@@ -49,15 +49,18 @@ class GroundType:
 #: 0.3–0.5 traction of tyres that sink into it (Bekker-Wong terramechanics, Wong, "Theory
 #: of Ground Vehicles", ch. 2) — estimates, see module doc.
 #: Softness: MuJoCo's default contact (solref 0.02, solimp 0.9 0.95 0.001) for rock, softer
-#: towards sand (time constant 0.04 s: a millimetre more sinkage under a 10 kg box). Softer
-#: sand (0.08 s) with μ 0.4 made every quadruped of the mars team fall within 130 s (seed 2;
-#: none fell with bedrock tiles, so the tiling itself is not the cause): the trot is not yet
-#: made for soft, slippery ground (issue 13 item 6).
+#: towards sand by the impedance's width (0.003: a little more sinkage), at the default time
+#: constant. Softer sand (0.08 s) with μ 0.4 made every quadruped of the mars team fall within
+#: 130 s (seed 2; none fell with bedrock tiles, so the tiling itself is not the cause). At
+#: 0.04 s MuJoCo's soft contact also softens friction: a loaded foot creeps. The hexapod fell
+#: within 1-2 s walking across 8-12° sand in the tripod gait (0 of 6 upright; at 0.02 s, 6 of
+#: 6), and on mars seed 2 it crept from rest (commanded 0) down a 9° sand flank, ran away at
+#: 2 m/s and fell; so sand keeps its low friction and width, not the time constant.
 GROUND_TYPES: tuple[GroundType, ...] = (
     GroundType("bedrock", 0.9, (0.02, 1.0), (0.9, 0.95, 0.001), (0.55, 0.5, 0.46, 1.0)),
     GroundType("gravel", 0.7, (0.025, 1.0), (0.9, 0.95, 0.002), (0.66, 0.6, 0.52, 1.0)),
     GroundType("gully_floor", 0.6, (0.03, 1.0), (0.9, 0.95, 0.002), (0.74, 0.68, 0.58, 1.0)),
-    GroundType("loose_sand", 0.5, (0.04, 1.0), (0.9, 0.95, 0.003), (0.86, 0.78, 0.6, 1.0)),
+    GroundType("loose_sand", 0.5, (0.02, 1.0), (0.9, 0.95, 0.003), (0.86, 0.78, 0.6, 1.0)),
 )
 
 GROUND_NAMES: tuple[str, ...] = tuple(g.name for g in GROUND_TYPES)

@@ -99,4 +99,5 @@ def test_unknown_path_cost_lists_the_registered_ones() -> None:
 
 def test_a_kind_without_a_profile_gets_the_default() -> None:
     assert risk_profile("rover9") == risk_profile("default")
-    assert risk_profile("hexapod").slip[LOOSE_SAND] < risk_profile("spot").slip[LOOSE_SAND]
+    # Measured: the hexapod slides off side slopes a trot walks (autonomy/pathcost.py).
+    assert risk_profile("hexapod").fall_slope_deg < risk_profile("spot").fall_slope_deg
