@@ -417,6 +417,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
             "rocks_analysed": _stats([r.get("science", {}).get("rocks_analysed") for r in runs]),
             "ground_samples": _stats([r.get("science", {}).get("ground_samples") for r in runs]),
             "explorer_overlap": _stats([r.get("coverage", {}).get("explorer_overlap") for r in runs]),
+            # Falls and stance slips of the team, science rocks first seen (80 %).
+            "falls": _stats([sum(x["falls"] for x in r["robots"].values()) if "robots" in r else None
+                             for r in runs]),
+            "slips": _stats([sum(x.get("slips", 0) for x in r["robots"].values()) if "robots" in r
+                             else None for r in runs]),
+            "t80_science_s": _stats([r.get("science", {}).get("t80_science_s") for r in runs]),
         }
     base = report["planners"].get("paper", {}).get("t99_s", {}).get("median")
     ratios = {}
