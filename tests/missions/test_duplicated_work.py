@@ -111,6 +111,7 @@ def test_robots_term_reports_time_and_area_per_metre():
         s.kind, s.battery_min, s.falls, s.recoveries, s.down_s = "x", 1.0, 0, 0, 0.0
         s.battery, s.health = SimpleNamespace(charge=1.0), SimpleNamespace(health=1.0)
         s.health_min, s.healthy_s, s.health_time_s = 1.0, 0.0, 0.0
+        s.slips, s.handle = SimpleNamespace(count=0), SimpleNamespace(controller=None)
     rec.coverage.first_seen[:, :] = 0  # spot saw all 4 cells of 1 m² first
     tr.tick(0.0, "spot", 0.0, Command(), None)
     tr.finish(2.0, {"spot": 4.0, "anymal": 0.0})
