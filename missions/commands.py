@@ -252,15 +252,18 @@ def _print_table(s: dict) -> None:
     for name, r in s["robots"].items():
         done = ", ".join(f"{k} {v}" for k, v in sorted(r["tasks_done"].items())) or "-"
         rows.append([name, f"{r['distance_m']:.0f} m", f"{100 * r['area_share']:.0f} %",
-                     f"{100 * r['battery_min']:.0f} %", str(r["falls"]), done])
-    print(format_table(rows, ["robot", "walked", "area share", "battery min", "falls", "tasks done"]))
+                     f"{100 * r['battery_min']:.0f} %", str(r["falls"]), str(r.get("slips", "-")), done])
+    print(format_table(rows, ["robot", "walked", "area share", "battery min", "falls", "slips",
+                              "tasks done"]))
     _print_time_budget(s)
     t, cm, rel = s["tasks"], s["comms"], s["reliability"]
     sc = s.get("science")  # a mission without the science term (indoor) prints no line
     if sc is not None:
         print(f"science: ground samples {sc['ground_samples']} (grid at 35 min "
               f"{f(sc['ground_grid_fraction_at_35min'], 2)}), deposit IoU {f(sc['deposit_iou'], 2)}, "
-              f"rocks found {sc['rocks_found']}, confirmed {sc['rocks_confirmed']}, analysed {sc['rocks_analysed']}")
+              f"rocks found {sc['rocks_found']}, confirmed {sc['rocks_confirmed']}, analysed {sc['rocks_analysed']}; "
+              f"science rocks seen {sc['science_seen']}/{sc['science_targets']}, "
+              f"80 % of them by {f(sc['t80_science_s'])} s")
     print(f"tasks: created {sum(t['created'].values())}, done {sum(t['done'].values())}, lost {t['lost']}, "
           f"duplicated work {t['duplicated_work_s']:.0f} s, walk {t.get('duplicated_walk_m', 0):.0f} m; "
           f"comms: {cm['messages']} messages, "
@@ -423,6 +426,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
             "rocks_analysed": _stats([r.get("science", {}).get("rocks_analysed") for r in runs]),
             "ground_samples": _stats([r.get("science", {}).get("ground_samples") for r in runs]),
             "explorer_overlap": _stats([r.get("coverage", {}).get("explorer_overlap") for r in runs]),
+            # Falls and stance slips of the team, science rocks first seen (80 %).
+            "falls": _stats([sum(x["falls"] for x in r["robots"].values()) if "robots" in r else None
+                             for r in runs]),
+            "slips": _stats([sum(x.get("slips", 0) for x in r["robots"].values()) if "robots" in r
+                             else None for r in runs]),
+            "t80_science_s": _stats([r.get("science", {}).get("t80_science_s") for r in runs]),
         }
     base = report["planners"].get("paper", {}).get("t99_s", {}).get("median")
     ratios = {}
