@@ -150,7 +150,9 @@ class TrotParams:
             eigenvalue): four footholds nearly in a line (feet drawn in while turning in
             place) otherwise fit a steep plane across the line, which the body's attitude
             followed — a 46° roll goal from one foot on a 15 cm rock, and a fall (ESRIC
-            greedy seed 2).
+            greedy seed 2). 0.25: at 0.5 (7° on that trace) and 0.35 ANYmal's yaw rate on
+            the lunar arc fell to 0.41 and 0.40 rad/s of 0.5 asked (its bench floor is ±15 %);
+            the fall test no longer reads this plane alone (``_fall_ground``).
         plane_max_slope_deg: Steepest slope the footholds' plane may report, deg.
     """
 
@@ -199,7 +201,7 @@ class TrotParams:
     low_gravity_duty: float | None = None
     probe_in_actual_frame: bool = False
     max_swing_lift: float = MAX_SWING_LIFT
-    plane_min_spread: float = 0.5
+    plane_min_spread: float = 0.25
     plane_max_slope_deg: float = 35.0
 
 
