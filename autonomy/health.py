@@ -165,11 +165,13 @@ def expected_performance(health: float) -> float:
 
     1 at or above :data:`FULL_PERFORMANCE_AT`, ``(h / FULL_PERFORMANCE_AT)²`` below it (a leg
     assessed at 0.5, where Spot's leg at 40 % torque settles once spared, walks at half speed),
-    and never under :data:`MIN_PERFORMANCE`. The planner divides path lengths by it (a damaged
+    and never under :data:`MIN_PERFORMANCE`. Health 0 is reserved for a fallen robot (its
+    estimate's floor is above it): the fall, not a weak limb, is what stops it, and it plans
+    and is commanded as it was before this model. The planner divides path lengths by it (a damaged
     robot's tasks are farther away in time, so its utilities drop and the others take its
     tasks), its time estimates use it, and the agent derates its locomotion command by it
     (a weak leg is not asked to carry a trot at full speed).
     """
-    if health >= FULL_PERFORMANCE_AT:
-        return 1.0
+    if health >= FULL_PERFORMANCE_AT or health <= 0.0:
+        return 1.0  # healthy, or down (0 is a fallen robot's: it walks at nothing, as before)
     return max(MIN_PERFORMANCE, (health / FULL_PERFORMANCE_AT) ** 2)

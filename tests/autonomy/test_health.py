@@ -70,7 +70,7 @@ def test_a_hurt_robot_slows_down_and_a_healthy_one_does_not() -> None:
     slow = _derated(cmd, 0.5)
     f = (0.5 / 0.7) ** 2
     assert (slow.vx, slow.vy, slow.wz) == (1.2 * f, 0.2 * f, 0.6 * f)
-    assert _derated(cmd, 0.0).vx == 1.2 * 0.3
+    assert _derated(cmd, 0.05).vx == 1.2 * 0.3
 
 
 def test_the_assessment_follows_damage_down_at_once_and_recovers_slowly() -> None:

@@ -41,7 +41,7 @@ def ref_utility(w: Weights, c: float, length: float, b: float, base_dist: float,
 def ref_walked(length: float, h: float) -> float:
     """The path length in healthy metres: ``L / perf(h)``, perf = 1 from health 0.7 up, else
     (h / 0.7)² but not under 0.3."""
-    perf = 1.0 if h >= 0.7 else max(0.3, (h / 0.7) ** 2)
+    perf = 1.0 if h >= 0.7 or h <= 0.0 else max(0.3, (h / 0.7) ** 2)
     return length if perf == 1.0 else length / perf
 
 
@@ -102,7 +102,8 @@ def test_a_damaged_robot_walks_its_paths_slower() -> None:
     assert expected_performance(0.5) == pytest.approx((0.5 / 0.7) ** 2)  # 0.51
     assert t.path[0] == pytest.approx(-2.0 * 4.0 / expected_performance(0.5)) and t.health == 5.0
     assert expected_performance(0.7) == expected_performance(1.0) == 1.0
-    assert expected_performance(0.0) == 0.3  # never slower than 0.3 of its speed
+    assert expected_performance(0.05) == 0.3  # never slower than 0.3 of its speed
+    assert expected_performance(0.0) == 1.0  # down: the fall stops it, not a weak limb
     # The drop grows with the path: far tasks go to the healthy robots first.
     far = utility(w, 10.0, 40.0, 1.0, 5.0, 0.5).total - utility(w, 10.0, 40.0, 1.0, 5.0, 1.0).total
     near = utility(w, 10.0, 4.0, 1.0, 5.0, 0.5).total - utility(w, 10.0, 4.0, 1.0, 5.0, 1.0).total
