@@ -4,8 +4,7 @@
   ``comms.max_wait_s``) and the robot's radio has no link, a ``return_to_comm`` task at the
   nearest place its own connectivity map says is good (by the planner's path costs),
   reserved for the robot; closed once no overdue message waits any more (mission control
-  acknowledged them); one the robot gave up (its goal avoided) is replaced by a trip to
-  another good place.
+  acknowledged them).
 * ``radiation_survey`` — ``radiation_mapping`` tasks on a lattice over the known, free
   floor of the merged map (every ``survey_spacing_m``), where none is planned or done yet.
   The lattice is dealt out among the team (point ``k`` to robot ``k mod n`` in team
@@ -49,18 +48,9 @@ class ReturnToCommSource(TaskSource):
         # Made only while the link is down; kept while overdue messages are still not
         # acknowledged (a frame sent on the way in may still be queued on the narrow link:
         # leaving at the first bar of signal lost it).
-        if comms.link_ok:
+        if mine or comms.link_ok:
             return
         x, y = ctx.position()
-        if mine:
-            # A trip the robot gave up (no path, stuck) is avoided for minutes (its goal is
-            # on the planner's blacklist): in the end-of-mission drain Spot stood 180 s in
-            # the vault with its messages. A new trip to another good place instead.
-            d = np.asarray(ctx.path_distances((x, y), np.array([(t.x, t.y) for t in mine])), float)
-            if np.isfinite(d).any():
-                return
-            for t in mine:
-                ctx.cancel_task(t.id)
         # Other robots' trips are in the replica: their comm points are left to them.
         taken = [(t.x, t.y) for t in ctx.tasks() if t.kind == "return_to_comm"
                  and t.stage == Stage.LIVE and t.params.get("robot") != ctx.robot_id]
