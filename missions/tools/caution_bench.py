@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from missions.commands import _seeds
 from missions.slips import StanceSlips
 from robots.quadruped.caution import Caution
 from sim.benchmarks import turning_schedule
@@ -96,8 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--terrains", default=",".join(TERRAINS))
     ap.add_argument("--out", type=Path)
     a = ap.parse_args(argv)
-    lo, _, hi = a.seeds.partition("-")
-    seeds = list(range(int(lo), int(hi or lo) + 1))
+    seeds = _seeds(a.seeds)  # the CLI's parser: '1-5', '1,3,7', checked
     rows = []
     for robot in a.robots.split(","):
         for terrain in a.terrains.split(","):

@@ -18,6 +18,7 @@ import json
 import sys
 from pathlib import Path
 
+from missions.commands import _seeds
 from missions.runner import Mission, RunOptions
 from missions.scenario import load_scenario
 
@@ -63,8 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--variants", default=",".join(VARIANTS))
     ap.add_argument("--out", type=Path)
     a = ap.parse_args(argv)
-    lo, _, hi = a.seeds.partition("-")
-    seeds = list(range(int(lo), int(hi or lo) + 1))
+    seeds = _seeds(a.seeds)  # the CLI's parser: '1-5', '1,3,7', checked
     rows = []
     for name in a.variants.split(","):
         for seed in seeds:
