@@ -91,13 +91,13 @@ def run_one(robot: str, terrain: str, seed: int, caution: bool, duration: float)
 def main(argv: list[str] | None = None) -> int:
     """The command line (see the module doc)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", default="1-5")
+    ap.add_argument("--seeds", type=_seeds, default="1-5")
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--robots", default=",".join(ROBOTS))
     ap.add_argument("--terrains", default=",".join(TERRAINS))
     ap.add_argument("--out", type=Path)
     a = ap.parse_args(argv)
-    seeds = _seeds(a.seeds)  # the CLI's parser: '1-5', '1,3,7', checked
+    seeds = a.seeds  # the CLI's parser: '1-5', '1,3,7', checked
     rows = []
     for robot in a.robots.split(","):
         for terrain in a.terrains.split(","):

@@ -59,12 +59,12 @@ VARIANTS = {
 def main(argv: list[str] | None = None) -> int:
     """The command line (see the module doc)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", default="1-3")
+    ap.add_argument("--seeds", type=_seeds, default="1-3")
     ap.add_argument("--duration", type=float, default=600.0)
     ap.add_argument("--variants", default=",".join(VARIANTS))
     ap.add_argument("--out", type=Path)
     a = ap.parse_args(argv)
-    seeds = _seeds(a.seeds)  # the CLI's parser: '1-5', '1,3,7', checked
+    seeds = a.seeds  # the CLI's parser: '1-5', '1,3,7', checked
     rows = []
     for name in a.variants.split(","):
         for seed in seeds:
