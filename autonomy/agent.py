@@ -183,7 +183,8 @@ class AgentConfig:
     #: Slow zones (xmin, ymin, xmax, ymax, speed m/s): door sills and cable ramps of an
     #: indoor floor plan, inflated by its margin (empty: none).
     slow_zones: tuple[tuple[float, float, float, float, float], ...] = ()
-    #: m, other robots' lidar returns this close stop a turn in place (0: off).
+    #: m, indoors: the turn guard against other robots' lidar returns widened to this, with
+    #: no turn kept while one is near (0: the outdoor guard, ``TurnClearance.MOVER_RADIUS``).
     turn_guard_m: float = 0.0
     #: Whether the robot walks (it can step sideways) or drives (``vy`` is ignored).
     legged: bool = True

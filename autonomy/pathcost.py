@@ -67,8 +67,8 @@ class RiskProfile:
 
 #: Per robot kind (estimates from the kinds' constants, not measurements, except the
 #: hexapod's slopes): the quadrupeds trot, so sand and slope cost them most; wheels slip on
-#: sand. The hexapod was thought sure-footed, but measured walking across slopes (mars3,
-#: /tmp drive across a side slope then standing, μ of the tile): upright on bedrock to 22°,
+#: sand. The hexapod was thought sure-footed, but measured walking across slopes (a drive
+#: across a side slope, then standing, at each tile's μ): upright on bedrock to 22°,
 #: on gravel (0.7) to 14° (slid 1.9 m at 18°, fell at 22°), on gully floor (0.6) to 12° (slid
 #: 2.8 m at 14°), on sand (0.5) to 12° (slid 1.5-3.7 m and fell at 14-22°): its sprawled legs
 #: load the downhill feet sideways to the friction limit. Hence sand and fines cost it as

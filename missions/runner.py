@@ -155,8 +155,8 @@ class Mission:
         self.runner = Runner(self.scene)
         self.events: list[tuple[float, str, str]] = []
         self.spec = build.map_spec(world, scn.mapping.cell_m)
-        lidar_m = max(robot_capabilities(r.kind).stand_height + robot_capabilities(r.kind).lidar.pos[2]
-                      for r in scn.team)
+        caps = [robot_capabilities(r.kind) for r in scn.team]
+        lidar_m = max(c.stand_height + c.lidar.pos[2] for c in caps)  # the team's highest lidar
         self.coverage = CoverageTracker(self.spec, self.arena,
                                         unseeable_cells(world, self.spec, lidar_m))
         self.science = build.science_config(scn, self.arena)

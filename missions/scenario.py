@@ -479,23 +479,14 @@ def _targets(name: str) -> str:
 
 
 def caution_params(kind: str):
-    """The cautious slowdown's parameters a robot kind declares (``CAUTION`` in its package
-    or its ``constants``), or None: its controller has none."""
-    import importlib
-
+    """The cautious slowdown's parameters a robot kind declares
+    (:attr:`robots.registry.RobotDefinition.caution`), or None: its controller has none, or
+    the kind is unknown (the team check names that)."""
     from robots import registry
 
-    entry = registry.ROBOTS.get(kind)
-    if entry is None:
+    if kind not in registry.ROBOTS:
         return None
-    mod = importlib.import_module(entry) if isinstance(entry, str) else entry
-    params = getattr(mod, "CAUTION", None)
-    if params is None and isinstance(entry, str):
-        try:
-            params = getattr(importlib.import_module(f"{entry}.constants"), "CAUTION", None)
-        except ImportError:
-            params = None
-    return params
+    return registry.load(kind).caution
 
 
 def caution_kinds() -> list[str]:
@@ -616,7 +607,8 @@ class IndoorSpec(_Strict):
     sill_speed_mps: NonNeg = 0.5
     sill_margin_m: NonNeg = 0.8
     #: m, another robot's lidar returns this close stop a robot's turn in place (it steps
-    #: away instead; a Husky turning against a standing ANYmal swept its legs away); 0: off.
+    #: away instead; a Husky turning against a standing ANYmal swept its legs away); 0: the
+    #: outdoor guard (0.75 m, turning kept slow).
     turn_guard_m: NonNeg = 1.0
 
 

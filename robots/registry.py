@@ -45,12 +45,15 @@ class RobotDefinition:
         capabilities: What the robot can do.
         build_spec: Returns a fresh stand-alone ``MjSpec`` with one root body ``base``.
         make_controller: ``(model, prefix, height_fn) -> LocomotionController``.
+        caution: The cautious slowdown's parameters its controller takes (``CAUTION`` in
+            the kind's package or its ``constants``), or None: it has none.
     """
 
     name: str
     capabilities: Capabilities
     build_spec: Callable[[], mujoco.MjSpec]
     make_controller: Callable[..., LocomotionController]
+    caution: Any = None
 
 
 _BUILTIN = frozenset(ROBOTS)
@@ -119,9 +122,16 @@ def load(name: str) -> RobotDefinition:
     if isinstance(entry, RobotDefinition):
         return entry
     mod = importlib.import_module(entry) if isinstance(entry, str) else entry
+    caution = getattr(mod, "CAUTION", None)
+    if caution is None and isinstance(entry, str):
+        try:
+            caution = getattr(importlib.import_module(f"{entry}.constants"), "CAUTION", None)
+        except ImportError:
+            caution = None
     return RobotDefinition(
         name=name,
         capabilities=mod.CAPABILITIES,
         build_spec=mod.build_spec,
         make_controller=mod.make_controller,
+        caution=caution,
     )
