@@ -21,7 +21,6 @@ from typing import Any
 import numpy as np
 
 from autonomy.mapping import GridSpec
-from autonomy.mapshare import coverage_fraction
 from autonomy.registry import Registry
 from autonomy.science import DepositMapper
 from autonomy.tasks import Stage, Task
@@ -96,11 +95,16 @@ class CoverageTracker:
             new = obs & (self.first_seen < 0)
             self.first_seen[new] = i
             self.first_seen_t[new] = t
-        cov = coverage_fraction(masks, self.arena, self.spec)
+        # One union of the masks for both curves (autonomy.mapshare.coverage_fraction's
+        # figure, on the arena mask made once).
+        union = np.zeros(self.spec.shape, dtype=bool)
+        for m in masks:
+            union |= m
+        arena = self.arena_mask
+        cov = float((union & arena).sum() / arena.sum()) if arena.any() else 0.0
         self.curve.append((round(t, 2), round(float(cov), 5)))
-        if masks:
-            seen = np.logical_or.reduce(masks) & self.observable
-            self.curve_observable.append((round(t, 2), round(int(seen.sum()) / self._n_observable, 5)))
+        seen = int((union & self.observable).sum())
+        self.curve_observable.append((round(t, 2), round(seen / self._n_observable, 5)))
         if self.overlap_at_t99 is None and cov >= 0.99:
             self.overlap_at_t99 = self.overlap(masks, explorers)
         return cov
