@@ -84,13 +84,9 @@ SEALED_WALL_SHARE = 0.7
 #: gave t99 495 / 651 / 564 / 681 / 700 s against 519 / 649 / 629 / 688 / 549 s without
 #: (median 651 vs 629 s; seeds 1, 3, 4 better, 5 worse by 151 s): no gain shown yet.
 SEAL_POCKETS = False
-#: Unknown pockets (8-connected components of unknown arena) of at most this many m² weigh
-#: ``POCKET_WEIGHT`` times their area in the planner's sweep value: a pocket a robot walks
-#: away from costs a trip of its own later, and ESRIC's t90→t99 tail is such trips (seed 1,
-#: paper+sweep: 282 pockets ≤ 2 m² and strips along the arena's edge left at 350 s, the
-#: last cleared at 485 s). Sealed pockets (:func:`sealed_pockets`, roofs) are not weighted.
-POCKET_MAX_M2 = 30.0
-POCKET_WEIGHT = 1.0
+#: Tried and left out (session 7, ESRIC seed 1): weighting the area of small open unknown
+#: pockets (≤ 30 m², sealed ones excepted) 3× in the sweep value, so a robot clears a pocket
+#: before it walks away — t99 666 s against 514 s, observable t99 569 against 435 s.
 #: A chunk of frontier is at most this many mapping ranges long for the ``sweep`` generator.
 SWEEP_EXTENT_RANGES = 1.0
 
@@ -115,45 +111,23 @@ def arena_of(gmap: GridMap) -> np.ndarray | None:
     return hit[1] if hit is not None and hit[0]() is gmap else None
 
 
-def pocket_weights(gmap: GridMap, arena: np.ndarray | None, max_m2: float = POCKET_MAX_M2,
-                   weight: float = POCKET_WEIGHT) -> np.ndarray:
-    """(ny, nx) weight of each unknown cell: ``weight`` in open pockets of at most
-    ``max_m2`` (8-connected unknown components, sealed ones excepted), else 1; 0 where known."""
-    unknown = gmap.count == 0
-    if arena is not None:
-        unknown = unknown & arena
-    w = unknown.astype(np.float64)
-    if weight == 1.0 or not unknown.any():
-        return w
-    lab, n = ndimage.label(unknown, structure=np.ones((3, 3), dtype=bool))
-    size = np.bincount(lab.ravel(), minlength=n + 1) * gmap.spec.resolution**2
-    small = size <= max_m2
-    small[0] = False
-    pocket = small[lab]
-    if arena is not None:
-        pocket &= ~sealed_pockets(gmap, arena)
-    w[pocket] = weight
-    return w
-
-
 def unknown_blocks(gmap: GridMap, arena: np.ndarray | None = None,
-                   block_m: float = BLOCK_M, pocket_weight: float = 1.0,
-                   pocket_max_m2: float = POCKET_MAX_M2) -> tuple[np.ndarray, np.ndarray]:
+                   block_m: float = BLOCK_M) -> tuple[np.ndarray, np.ndarray]:
     """Unknown area per block of the map, for the blocks that have some.
 
     Args:
         gmap: The (merged) map; a cell is unknown while nobody observed it.
         arena: (ny, nx) bool mission area (None: the whole map).
         block_m: Block edge, metres (rounded to whole cells).
-        pocket_weight: Weight of the area in small open pockets (:func:`pocket_weights`).
-        pocket_max_m2: Largest such pocket, m².
 
     Returns:
-        ``(centres (K, 2), area (K,) m²)`` of the blocks with unknown cells (weighted).
+        ``(centres (K, 2), area (K,) m²)`` of the blocks with unknown cells.
     """
     spec = gmap.spec
     k = max(1, int(round(block_m / spec.resolution)))
-    unknown = pocket_weights(gmap, arena, pocket_max_m2, pocket_weight)
+    unknown = gmap.count == 0
+    if arena is not None:
+        unknown = unknown & arena
     ny, nx = unknown.shape
     py, px = -ny % k, -nx % k
     u = np.pad(unknown, ((0, py), (0, px))).reshape((ny + py) // k, k, (nx + px) // k, k)
@@ -230,7 +204,6 @@ class SweepPlanner(PaperPlanner):
         team_discount: Share of a block the teammates' planned targets take away.
         turn_m_per_rad: Extra metres per radian of turn away from the heading.
         through: How far the valued walk goes on past the target, in mapping ranges.
-        pocket_weight: Weight of unknown area in small open pockets (``POCKET_WEIGHT``).
         **kw: The paper planner's options (floor, hysteresis, contest_margin, ...).
     """
 
@@ -239,15 +212,13 @@ class SweepPlanner(PaperPlanner):
     def __init__(self, depth: int = 3, path: PathCostProvider | None = None,
                  gmap: GridMap | None = None, gain_per_m2: float | None = None,
                  team_discount: float = TEAM_DISCOUNT, turn_m_per_rad: float = TURN_M_PER_RAD,
-                 through: float = THROUGH_RANGES, pocket_weight: float | None = None,
-                 **kw: Any) -> None:
+                 through: float = THROUGH_RANGES, **kw: Any) -> None:
         super().__init__(depth=depth, path=path, **kw)
         self.gmap = gmap
         self.gain_per_m2 = gain_per_m2
         self.team_discount = team_discount
         self.turn_m_per_rad = turn_m_per_rad
         self.through = through
-        self.pocket_weight = pocket_weight
         #: The last cycle's sweep values (task id → metres of utility), for logs and tests.
         self.last_values: dict[str, float] = {}
 
@@ -262,8 +233,7 @@ class SweepPlanner(PaperPlanner):
         if gmap is None or len(slots) == 0:
             return np.zeros(len(slots))
         radius = float(gmap.config.mapping_range)
-        pw = self.pocket_weight if self.pocket_weight is not None else POCKET_WEIGHT
-        centres, area = unknown_blocks(gmap, arena_of(gmap), pocket_weight=pw)
+        centres, area = unknown_blocks(gmap, arena_of(gmap))
         db, n = ctx.db, ctx.db.n
         # The teammates' broadcast plans: tasks they bid for this cycle or hold claims on.
         theirs = np.zeros(n, dtype=bool)
