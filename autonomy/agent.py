@@ -567,6 +567,7 @@ class RobotAgent:
         self.blacklist.pose = (obs.x, obs.y, obs.yaw)
         self.path_cost.now = obs.now
         self._xy = (obs.x, obs.y)
+        self.navigator.see_tracks(obs.tracks)
         self._indoor_sensors(obs)
         for src in self.sources:
             src.on_decide(self._sources_ctx, obs.now)

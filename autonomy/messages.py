@@ -120,6 +120,8 @@ class Observation:
         arm_reached: Whether the arm has reached its last commanded pose.
         results: Results of earlier requests, by request id.
         movers: Lidar returns from moving things (other robots) near the robot, (N, 2).
+        tracks: Other robots the obstacle-avoidance perception tracks now, rows (x, y, vx,
+            vy) in the world frame; None without such a tracker (decisions only).
         link: What the radio reports of its link to mission control, quality in [0, 1]
             (0: none); None on a robot whose radio reports nothing (indoor missions only).
         dose: The dosimeter's (counts, counting time in s) since the last decision's
@@ -140,6 +142,7 @@ class Observation:
     arm_reached: bool = True
     results: dict[int, Result] = field(default_factory=dict)
     movers: np.ndarray | None = None
+    tracks: np.ndarray | None = None
     link: float | None = None
     dose: tuple[int, float] | None = None
     ground_labels: np.ndarray | None = None

@@ -66,6 +66,19 @@ MOVER_DETOUR_AFTER_S = 3.0
 MOVER_KEEP_OUT_M = 1.1
 #: How long a detour path is followed before ordinary avoidance resumes (s).
 MOVER_DETOUR_S = 12.0
+#: Tracked robots (``Observation.tracks``): the motion of both is looked ahead this far (s)
+#: for the closest approach; at 1.5 + 1 m/s closing that is the tracker's 5 m.
+TRACK_HORIZON_S = 2.0
+#: Closest centre-to-centre approach allowed with a tracked robot (m): Spot's half-length
+#: (0.55) and the Husky's (0.5) nearly touch at 1.05 head-on; side by side 0.6 is enough.
+TRACK_CLEAR_M = 1.1
+#: On a detour round a robot only this much is kept (m): the detour path already passes it
+#: at ``MOVER_KEEP_OUT_M``, and its first metres turn across the other's front.
+TRACK_DETOUR_CLEAR_M = 0.8
+#: A tracked robot's body as a sphere round its centre (m), as the lidar sees it.
+TRACKED_BODY_M = 0.45
+#: Forward speeds tried against the tracked robots, as fractions of the one asked for.
+TRACK_SPEED_STEPS = (1.0, 0.75, 0.5, 0.3, 0.15, 0.0)
 #: A path older than this is replanned on the current map (s).
 REPLAN_AFTER_S = 8.0
 
@@ -400,6 +413,8 @@ class MoverAvoidance:
     def __init__(self, top_yaw_rate: float) -> None:
         self.top_yaw_rate = top_yaw_rate
         self.movers: np.ndarray | None = None  # (N, 2) lidar returns from moving things
+        #: Tracked robots, rows (x, y, vx, vy); None: no tracker, the lidar returns decide.
+        self.tracks: np.ndarray | None = None
         self._held_since: float | None = None
         self.detour_until = -math.inf
         self.keep_out: np.ndarray | None = None
@@ -409,6 +424,8 @@ class MoverAvoidance:
     def __call__(self, obs: Observation, vx: float, wz: float
                  ) -> tuple[float, float, np.ndarray | None]:
         """(vx, wz, position of the robot holding this one back, or None)."""
+        if self.tracks is not None:
+            return self._tracked(obs, vx, wz)
         m = self.movers
         if m is None or len(m) == 0 or vx <= 0:
             return vx, wz, None
@@ -427,6 +444,58 @@ class MoverAvoidance:
         vx = min(vx, max(0.0, 0.5 * (gap - 0.9)))
         wz = max(-self.top_yaw_rate, wz - 0.5)  # keep right
         return vx, wz, (m[k] if vx < 0.1 else None)
+
+    def _tracked(self, obs: Observation, vx: float, wz: float
+                 ) -> tuple[float, float, np.ndarray | None]:
+        """Avoidance on tracked robots: the fastest forward speed (of
+        ``TRACK_SPEED_STEPS``) whose next ``TRACK_HORIZON_S`` keep every tracked robot
+        ``TRACK_CLEAR_M`` away, or at least no nearer than it is now.
+
+        Both robots' motion is looked ahead (the other's velocity as tracked), so a robot
+        closing at speed is met early and a crossing one is let by; lidar returns at 1 Hz
+        saw a robot closing at 2 m/s outside the avoidance range in one scan and too near
+        in the next (ENRICH seeds 2 and 5: Spot at 1.3 m/s into the Husky, the Husky at
+        1 m/s into a standing ANYmal). When no speed keeps clear (a faster robot from
+        behind), the one that passes farthest is taken.
+        """
+        tr = self.tracks
+        if tr is None or len(tr) == 0 or vx <= 0:
+            return vx, wz, None
+        rel = tr[:, :2] - np.array([obs.x, obs.y])
+        d_now = np.hypot(rel[:, 0], rel[:, 1])
+        # Only robots that could come within reach in the horizon matter.
+        near = d_now - TRACK_HORIZON_S * (vx + np.hypot(tr[:, 2], tr[:, 3])) < TRACK_CLEAR_M
+        if not near.any():
+            return vx, wz, None
+        tr, rel, d_now = tr[near], rel[near], d_now[near]
+        clear = TRACK_DETOUR_CLEAR_M if obs.now < self.detour_until else TRACK_CLEAR_M
+        heading = np.array([math.cos(obs.yaw), math.sin(obs.yaw)])
+        chosen, blocker, best_margin = TRACK_SPEED_STEPS[-1], None, -math.inf
+        for f in TRACK_SPEED_STEPS:
+            w = f * vx * heading - tr[:, 2:]  # own motion relative to each other robot
+            ww = np.einsum("ij,ij->i", w, w)
+            t_c = np.clip(np.einsum("ij,ij->i", rel, w) / np.maximum(ww, 1e-9), 0.0, TRACK_HORIZON_S)
+            miss = np.hypot(*(rel - w * t_c[:, None]).T)
+            ok = (miss >= clear) | (miss >= d_now - 1e-3)
+            if ok.all():
+                chosen = f
+                break
+            # The robot that made this speed fail (the one holding this robot back).
+            blocker = int(np.flatnonzero(~ok)[np.argmin(miss[~ok])])
+            margin = float((miss - np.minimum(clear, d_now)).min())
+            if margin > best_margin + 1e-6:  # ties: the faster one
+                chosen, best_margin = f, margin
+        v = chosen * vx
+        if blocker is None:
+            return v, wz, None
+        if v < 0.1:
+            # Stopped: no steering (a turn away makes the follower turn back in place, and
+            # the hold behind the other robot, which brings the detour, never lasts).
+            return v, wz, tr[blocker, :2]
+        bearing = wrap_angle(math.atan2(rel[blocker, 1], rel[blocker, 0]) - obs.yaw)
+        if abs(bearing) < math.radians(55):
+            wz = max(-self.top_yaw_rate, wz - 0.5)  # keep right, as on the lidar returns
+        return v, wz, None
 
     def held(self, now: float, held_by: np.ndarray | None) -> bool:
         """Track being held back; True when it has lasted ``MOVER_DETOUR_AFTER_S``."""
@@ -559,6 +628,14 @@ class Navigator:
         seen = [m for _t, m in self._mover_log]
         self.movers.movers = np.concatenate(seen) if seen else movers
 
+    def see_tracks(self, tracks: np.ndarray | None) -> None:
+        """The tracked robots of this decision, rows (x, y, vx, vy) (None: no tracker).
+
+        They also stand in the turn guard's sweep, by the point of each body nearest this
+        robot: the lidar's returns of them are up to a second old.
+        """
+        self.movers.tracks = None if tracks is None else np.asarray(tracks, dtype=np.float64)
+
     def reset(self) -> None:
         """Drop the path (the goal ended, or is to be planned afresh)."""
         self.follower.clear()
@@ -611,7 +688,7 @@ class Navigator:
         if c.status == "reached":
             return Command(), NavStatus.ARRIVED
         vx, wz = self.fan(obs, xy, goal, c.vx, c.wz)
-        vx, vy, wz = self.turn_clearance(obs, xy, vx, c.vy, wz, self.movers.movers)
+        vx, vy, wz = self.turn_clearance(obs, xy, vx, c.vy, wz, self._mover_points(xy))
         vx, wz, held_by = self.movers(obs, vx, wz)
         if self.movers.held(now, held_by):
             self._detour(now, xy, goal, held_by)
@@ -619,6 +696,17 @@ class Navigator:
         if len(self.slow_zones):
             vx = self._slow_zone_cap(obs, xy, vx)
         return Command(vx, vy, wz), NavStatus.MOVING
+
+    def _mover_points(self, xy: np.ndarray) -> np.ndarray | None:
+        """Other robots as points for the turn guard: the lidar's returns and, tracked, each
+        body's point nearest this robot (a sphere of ``TRACKED_BODY_M``)."""
+        m, tr = self.movers.movers, self.movers.tracks
+        if tr is None or len(tr) == 0:
+            return m
+        rel = tr[:, :2] - xy
+        d = np.maximum(np.hypot(rel[:, 0], rel[:, 1]), 1e-6)
+        pts = tr[:, :2] - rel / d[:, None] * np.minimum(TRACKED_BODY_M, 0.9 * d)[:, None]
+        return pts if m is None or len(m) == 0 else np.vstack([np.asarray(m, float)[:, :2], pts])
 
     def _slow_zone_cap(self, obs: Observation, xy: np.ndarray, vx: float) -> float:
         """``vx`` capped by the slow zones the robot is in or about to enter."""

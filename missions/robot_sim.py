@@ -57,6 +57,15 @@ STILL_TURN = 0.015
 STILL_MAX_AGE_S = 10.0
 #: Other robots as the lidar sees them: a sphere of this radius round each base (m).
 ROBOT_SPHERE_M = 0.45
+#: Other robots tracked by the body's obstacle-avoidance perception (the depth cameras'
+#: and the lidar's people-and-robot tracker, at decision rate): within this range of the
+#: lidar mount and in its line of sight (m). The 1 Hz mapping scans alone let robots that
+#: closed at 2 m/s run into each other between two scans (ENRICH seeds 2 and 5).
+TRACK_RANGE_M = 5.0
+#: The tracker's noise, one sigma: position (m) and velocity (m/s), from the robot's own
+#: tracker stream.
+TRACK_POS_NOISE_M = 0.03
+TRACK_VEL_NOISE_MPS = 0.05
 #: The context image looks at the target's ground point raised this much (m): the rock and
 #: its surroundings fill the frame.
 IMAGE_AIM_ABOVE_GROUND_M = 0.2
@@ -126,7 +135,8 @@ class RobotSim:
     def __init__(self, name: str, kind: str, scene: Scene, world: World, lidar: LidarPattern,
                  battery_start: float, rng: np.random.Generator, instruments: Instruments,
                  camera: SharedCamera, mapping_range: float, base: tuple[float, float],
-                 counts: SensingCounts, classifier: GroundClassifier | None = None) -> None:
+                 counts: SensingCounts, classifier: GroundClassifier | None = None,
+                 tracker_rng: np.random.Generator | None = None) -> None:
         self.name, self.kind = name, kind
         self.scene, self.world = scene, world
         self.handle = scene.robot(name)
@@ -141,6 +151,9 @@ class RobotSim:
         self.base = base
         self.counts = counts
         self.classifier = classifier
+        self.tracker_rng = tracker_rng
+        #: Other robots tracked at the last :meth:`track`, rows (x, y, vx, vy).
+        self.tracks: np.ndarray | None = None
         self.battery = Battery(self.caps, battery_start)
         m = scene.model
         self.actuators = np.array([a for a in range(m.nu) if (mujoco.mj_id2name(
@@ -224,6 +237,41 @@ class RobotSim:
             return
         self._scan(self.near, t, "near", others)
 
+    def track(self, others: list[tuple[np.ndarray, np.ndarray]]) -> None:
+        """Track the other robots within ``TRACK_RANGE_M`` in line of sight of the lidar
+        mount (what the decision's observation carries as ``tracks``).
+
+        Args:
+            others: Each other robot's base position (3,) and planar velocity (2,).
+        """
+        if self.tracker_rng is None or not self.alive:
+            self.tracks = None
+            return
+        d = self.scene.data
+        h = self.handle
+        origin, _rot = pose_from_mount(d.xpos[h.base_body], d.xmat[h.base_body].reshape(3, 3),
+                                       self.caps.lidar.pos, self.caps.lidar.pitch)
+        near = [(p, v) for p, v in others
+                if (p[0] - origin[0]) ** 2 + (p[1] - origin[1]) ** 2 <= TRACK_RANGE_M**2]
+        if not near:
+            self.tracks = np.zeros((0, 4))
+            return
+        pos = np.array([p for p, _v in near], dtype=np.float64)
+        seen = self.lidar.line_of_sight(origin, pos, short_by=ROBOT_SPHERE_M)
+        if not seen.any():
+            self.tracks = np.zeros((0, 4))
+            return
+        rows = np.column_stack([pos[seen, :2], np.array([v for _p, v in near])[seen]])
+        rows[:, :2] += self.tracker_rng.normal(0.0, TRACK_POS_NOISE_M, (len(rows), 2))
+        rows[:, 2:] += self.tracker_rng.normal(0.0, TRACK_VEL_NOISE_MPS, (len(rows), 2))
+        self.tracks = rows
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The base's true position (3,) and planar velocity (2,), world frame."""
+        h = self.handle
+        v = self.scene.data.qvel[h.qvel_adr:h.qvel_adr + 2]
+        return self.scene.data.xpos[h.base_body].copy(), np.array(v, dtype=np.float64)
+
     def sphere(self) -> Sphere:
         """The robot as other robots' sensors see it."""
         return Sphere(tuple(self.scene.data.xpos[self.handle.base_body]), ROBOT_SPHERE_M)
@@ -270,6 +318,7 @@ class RobotSim:
                            speed=float(math.hypot(v[0], v[1])), battery=self.battery.charge,
                            health=self.health.assessed, scan_points=pts, sensor_origin=origin,
                            arm_reached=arm_ok, results=results, movers=self.movers,
+                           tracks=None if scans else self.tracks,
                            link=link, dose=dose, ground_labels=labels)
 
     def _ground_labels(self, pts: np.ndarray) -> np.ndarray:

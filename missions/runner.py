@@ -261,7 +261,8 @@ class Mission:
             sim = RobotSim(entry.name, entry.kind, self.scene, self.world,
                            build.lidar_pattern(entry.lidar), entry.battery_start,
                            stream(scn.seed, "lidar", entry.name), self.instruments, self.camera,
-                           scn.mapping.range_m, self.base, self.sensing, classifier)
+                           scn.mapping.range_m, self.base, self.sensing, classifier,
+                           stream(scn.seed, "tracker", entry.name))
             if self.radio is not None:
                 sim.radio_probe = lambda p, b=self.base: self.radio.mc_quality(p, b)
             if self.radiation is not None:
@@ -486,6 +487,7 @@ class Mission:
             if not r.alive:
                 self.effort.stop(t, r.name, r.sim.distance)
                 continue
+            r.sim.track([o.sim.state() for o in self.robots if o is not r])
             obs = self._obs[r.name] = r.sim.observation(t, scans=False)
             cmd = r.agent.decide(obs)
             r.sim.apply(cmd)

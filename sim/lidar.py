@@ -468,6 +468,32 @@ class Lidar:
             time=time, origin=o, rotation=rot, directions=dirs, ranges=t_hit, hit=hit, kind=kind
         )
 
+    def line_of_sight(self, origin: Sequence[float], targets: np.ndarray,
+                      short_by: float = 0.0) -> np.ndarray:
+        """Whether each target is in view from ``origin``: nothing of the world (ground,
+        rock, structure) on the straight line to it, up to ``short_by`` before it.
+
+        Args:
+            origin: The viewpoint, (3,).
+            targets: Points to look at, (N, 3).
+            short_by: How far before each target the line must be clear (m): the target's
+                own radius, when it is a body and not a point.
+
+        Returns:
+            (N,) bool.
+        """
+        o = np.asarray(origin, dtype=np.float64)
+        tg = np.asarray(targets, dtype=np.float64).reshape(-1, 3)
+        if len(tg) == 0:
+            return np.zeros(0, dtype=bool)
+        d = tg - o
+        dist = np.linalg.norm(d, axis=1)
+        dirs = d / np.maximum(dist, 1e-9)[:, None]
+        limit = np.maximum(dist - short_by, 0.0)
+        t_obj, _kind = self._objects(o, dirs, (), ())
+        t_ter = self._march_terrain(o, dirs, np.minimum(t_obj, limit))
+        return np.minimum(t_obj, t_ter) >= limit
+
     # -- internals ---------------------------------------------------------------------
 
     def _objects(

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from autonomy.frontiers import (
@@ -110,16 +108,14 @@ def test_dedupe_by_distance() -> None:
     assert np.linalg.norm(pts - [7.0, 7.0], axis=1).min() >= 2.5
 
 
-def test_targets_on_a_real_scan_map_are_fast_and_sane() -> None:
+def test_targets_on_a_real_scan_map_are_sane() -> None:
+    # Their time is `fieldsim bench perception`'s `frontier` figure.
     world = lunar(0)
     gmap = GridMap.from_bounds(world.terrain.bounds)
     for s in scans_along(world, polyline([(6, 6), (20, 8), (22, 20)])):
         gmap.insert(s.points, s.origin)
     arena = gmap.spec.polygon_mask(world.arena_polygon())
-    t0 = time.perf_counter()
     targets = find_targets(gmap, arena)
-    dt = time.perf_counter() - t0
     assert len(targets) >= 5
-    assert dt < 0.05  # ~5 ms on the reference machine (docs/design.md §8.2: labelling ~2 ms)
     pts = np.array([t.xy for t in targets])
     assert gmap.traversable[gmap.spec.cell_of(pts)].all()

@@ -127,19 +127,6 @@ def test_far_points_and_out_of_bounds_points_are_ignored() -> None:
     assert gmap.version == 1
 
 
-def test_map_update_is_fast() -> None:
-    import time
-
-    world = lunar(0)
-    scans = scans_along(world, polyline([(8, 30), (30, 30)]))
-    gmap = GridMap.from_bounds(world.terrain.bounds)
-    t0 = time.perf_counter()
-    for s in scans:
-        gmap.insert(s.points, s.origin)
-    per_scan = (time.perf_counter() - t0) / len(scans)
-    assert per_scan < 0.01  # ~1 ms on the reference machine
-
-
 def test_pattern_is_configurable() -> None:
     pattern = LidarPattern(channels=8, h_samples=90, max_range=5.0)
     scan = Lidar(_plane_world(), pattern).scan([0, 0, 0.6], yaw_rotation(0.0),

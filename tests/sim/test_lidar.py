@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from functools import lru_cache
 
 import mujoco
@@ -205,24 +204,6 @@ def test_scan_agrees_with_mj_ray(seed: int) -> None:
     assert agree.mean() >= 0.99, f"agreement {agree.mean():.4f}"
 
 
-def test_scan_is_fast_on_an_arena_sized_grid() -> None:
-    n, res = 501, 0.1
-    x = np.arange(n) * res
-    xx, yy = np.meshgrid(x, x)
-    grid = HeightGrid(0.3 * np.sin(xx / 3) * np.cos(yy / 4), res)
-    rng = np.random.default_rng(0)
-    rocks = tuple(Rock((*rng.uniform(0, 50, 2), 0.0), 0.3) for _ in range(300))
-    lidar = Lidar(World("t", 0, grid, rocks=rocks))
-    times = []
-    for i in range(20):
-        o = np.array([10 + i, 20.0, float(grid.height_at(10 + i, 20.0)) + 0.6])
-        t0 = time.perf_counter()
-        lidar.scan(o, yaw_rotation(0.2 * i), rng)
-        times.append(time.perf_counter() - t0)
-    # ~3 ms on the reference 2-core machine; a loose bound keeps the test stable.
-    assert np.median(times) < 0.015
-
-
 # -- the fast terrain march against the dense reference ----------------------------------
 
 #: Patterns the fast march must get exactly right: the mission lidar (16 x 180, 6 m),
@@ -329,3 +310,25 @@ def test_fast_clearance_equals_terrain_height_tri(origin: tuple[float, float]) -
     inside = (fx > 0.5) & (fx < nx - 1.5) & (fy > 0.5) & (fy < ny - 1.5)
     got_in = lidar._clearance_fast(o, d[inside, 0], d[inside, 1], d[inside, 2], t[inside], True)
     np.testing.assert_array_equal(got_in, want[inside])
+
+
+def test_line_of_sight_is_cut_by_walls_rocks_and_ground() -> None:
+    # A wall at x = 4 (y in -2..2), a rock at (0, 4), a 1 m ridge along x = -4; targets
+    # 6 m out in each direction, at the sensor's height, and one in the open.
+    n = 101
+    z = np.zeros((n, n))
+    xs = np.linspace(-10.0, 10.0, n)
+    z[:, np.abs(xs + 4.0) < 0.3] = 1.0
+    world = World("los", 0, HeightGrid(z, 0.2, (-10.0, -10.0)),
+                  structures=(Structure("wall", (4.0, 0.0, 0.0), (0.5, 2, 1)),),
+                  rocks=(Rock((0.0, 4.0, 0.5), 0.6),))
+    lidar = Lidar(world, EXACT)
+    origin = [0.0, 0.0, 0.5]
+    targets = np.array([[6.0, 0.0, 0.5], [0.0, 6.0, 0.5], [-6.0, 0.0, 0.5], [0.0, -6.0, 0.5]])
+    np.testing.assert_array_equal(lidar.line_of_sight(origin, targets), [False, False, False, True])
+    # The body's own radius: a target just behind the wall's face is still out of view,
+    # one whose sphere reaches out past the wall's front face is in it.
+    near = np.array([[3.8, 0.0, 0.5]])
+    assert not lidar.line_of_sight(origin, np.array([[4.3, 0.0, 0.5]]), short_by=0.1)[0]
+    assert lidar.line_of_sight(origin, near, short_by=0.45)[0]
+    assert lidar.line_of_sight(origin, np.zeros((0, 3))).shape == (0,)

@@ -1,0 +1,110 @@
+"""Avoidance of tracked robots: two robots at speed, each seeing the other at decision rate.
+
+Two point robots integrate their agents' velocity goals at 4 Hz (the decision rate), on a
+flat, fully observed square. Each observation carries the other robot as the tracker
+reports it (position and velocity, ``Observation.tracks``); no lidar returns of it, so
+only the tracker can keep them apart. The reference is the same scene without tracks: the
+lidar's 1 Hz returns are what let robots closing at 2 m/s run into each other.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from autonomy.agent import AgentConfig, Observation, RobotAgent
+from autonomy.navigator import TRACK_CLEAR_M, NavStatus
+from autonomy.network import LinkParams, SimNetwork
+from autonomy.utility import Weights
+
+
+def _agent(name: str, start: tuple[float, float], top_speed: float) -> RobotAgent:
+    arena = np.array([(0.0, 0.0), (20.0, 0.0), (20.0, 20.0), (0.0, 20.0)])
+    cfg = AgentConfig(name, top_speed=top_speed, top_yaw_rate=1.0,
+                      type_values={"exploration": 30.0}, weights=Weights(), base=(1.0, 1.0),
+                      arena=arena, map_bounds=(0, 0, 20, 20), explorer=False, detect_rocks=False)
+    net = SimNetwork(LinkParams(), np.random.default_rng(0))
+    return RobotAgent(cfg, net.add_node(name, start))
+
+
+def _flat_scan() -> np.ndarray:
+    g = np.arange(0.1, 20.0, 0.1)
+    xx, yy = np.meshgrid(g, g)
+    return np.column_stack([xx.ravel(), yy.ravel(), np.zeros(xx.size)])
+
+
+def _meet(starts: list[tuple[float, float, float]], goals: list[tuple[float, float]],
+          speeds: list[float], tracked: bool, seconds: float = 40.0
+          ) -> tuple[list[bool], float]:
+    """Drive robots to their goals; (arrived per robot, closest centre-to-centre approach)."""
+    agents = [_agent(f"r{i}", s[:2], v) for i, (s, v) in enumerate(zip(starts, speeds, strict=True))]
+    state = [list(s) for s in starts]
+    vel = [np.zeros(2) for _ in starts]
+    arrived = [False] * len(agents)
+    pts, dt = _flat_scan(), 0.25
+    closest = math.inf
+    for k in range(int(seconds / dt)):
+        now = k * dt
+        for i, a in enumerate(agents):
+            x, y, yaw = state[i]
+            others = [j for j in range(len(agents)) if j != i]
+            tracks = np.array([[state[j][0], state[j][1], *vel[j]] for j in others])
+            obs = Observation(now, x, y, yaw, scan_points=pts if k == 0 else None,
+                              sensor_origin=np.array([x, y, 0.5]) if k == 0 else None,
+                              tracks=tracks if tracked else None)
+            a.perceive(obs)
+            if k == 0:
+                a.share.refresh_local()
+            a.path_cost.now = now
+            a.navigator.see_tracks(obs.tracks)
+            if arrived[i]:
+                vel[i] = np.zeros(2)
+                continue
+            cmd, status = a.navigator.navigate(obs, goals[i], 0.3)
+            if status == NavStatus.ARRIVED:
+                arrived[i] = True
+                vel[i] = np.zeros(2)
+                continue
+            yaw += cmd.wz * dt
+            v = np.array([cmd.vx * math.cos(yaw) - cmd.vy * math.sin(yaw),
+                          cmd.vx * math.sin(yaw) + cmd.vy * math.cos(yaw)])
+            state[i] = [x + v[0] * dt, y + v[1] * dt, yaw]
+            vel[i] = v
+        for i in range(len(agents)):
+            for j in range(i + 1, len(agents)):
+                closest = min(closest, math.dist(state[i][:2], state[j][:2]))
+        if all(arrived):
+            break
+    return arrived, closest
+
+
+def test_two_robots_meeting_head_on_at_speed_keep_apart_and_both_arrive() -> None:
+    starts = [(2.0, 10.0, 0.0), (18.0, 10.0, math.pi)]
+    goals = [(17.0, 10.0), (3.0, 10.0)]
+    arrived, closest = _meet(starts, goals, [1.5, 1.0], tracked=True)
+    assert all(arrived)
+    assert closest >= TRACK_CLEAR_M - 0.25  # never nearer than the clearance, less a step's drift
+    _arrived, without = _meet(starts, goals, [1.5, 1.0], tracked=False)
+    assert without < 0.5  # the reference: with neither tracks nor lidar returns they collide
+
+
+def test_a_robot_crossing_at_speed_is_let_by() -> None:
+    # One robot runs north across the other's eastward line; they would meet at (10, 10).
+    starts = [(4.0, 10.0, 0.0), (10.0, 4.0, math.pi / 2)]
+    goals = [(17.0, 10.0), (10.0, 17.0)]
+    arrived, closest = _meet(starts, goals, [1.5, 1.5], tracked=True)
+    assert all(arrived)
+    assert closest >= TRACK_CLEAR_M - 0.25
+    _arrived, without = _meet(starts, goals, [1.5, 1.5], tracked=False)
+    assert without < 0.5
+
+
+def test_a_robot_standing_at_a_goal_stops_the_other_short_of_it() -> None:
+    # The second robot stands still (its goal is where it stands); the first is sent to a
+    # point 0.3 m from it (the Husky's stand-off under a standing Spot, ESRIC greedy seed 2).
+    starts = [(2.0, 10.0, 0.0), (12.0, 10.0, 0.0)]
+    goals = [(11.7, 10.0), (12.0, 10.0)]
+    arrived, closest = _meet(starts, goals, [1.0, 1.0], tracked=True, seconds=20.0)
+    assert not arrived[0]
+    assert closest >= TRACK_CLEAR_M - 0.25
