@@ -950,6 +950,10 @@ class _SourceContext:
     def tasks(self) -> list[Task]:
         return self._agent.node.db.tasks
 
+    def tracked_robots(self) -> np.ndarray:
+        tr = self._agent.navigator.movers.tracks
+        return np.zeros((0, 4)) if tr is None else tr
+
     def live_near(self, kind: str, xy: np.ndarray, radius: float, include_done: bool) -> bool:
         return self._agent._live_near(kind, xy, radius, include_done)
 

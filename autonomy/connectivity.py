@@ -135,15 +135,24 @@ class ConnectivityMap:
     def nearest_good(self, x: float, y: float, threshold: float,
                      distances: Callable[[tuple[float, float], np.ndarray], np.ndarray] | None = None,
                      interior_m: float = 0.0, avoid: list[tuple[float, float]] | None = None,
-                     avoid_m: float = 1.5) -> tuple[float, float] | None:
+                     avoid_m: float = 1.5, keep_clear: np.ndarray | None = None
+                     ) -> tuple[float, float] | None:
         """The good place nearest to (x, y): by ``distances(start, goals)`` (the planner's
         path costs; inf: unreachable) when given, else straight-line; None if none.
 
         ``interior_m``: see :meth:`good_points`. ``avoid``: places others already go to
         (their return-to-comm tasks); good places within ``avoid_m`` of them are left to
-        them while others remain.
+        them while others remain. ``keep_clear``: boxes (K, 4) of (xmin, ymin, xmax, ymax)
+        where no robot should park (doorways); points in them are left out while others
+        remain.
         """
         pts = self.good_points(threshold, interior_m)
+        if keep_clear is not None and len(keep_clear) and len(pts):
+            b = np.asarray(keep_clear, float).reshape(-1, 4)
+            inside = ((pts[:, None, 0] >= b[None, :, 0]) & (pts[:, None, 0] <= b[None, :, 2])
+                      & (pts[:, None, 1] >= b[None, :, 1]) & (pts[:, None, 1] <= b[None, :, 3])).any(axis=1)
+            if (~inside).any():
+                pts = pts[~inside]
         if avoid and len(pts):
             a = np.asarray(avoid, float).reshape(-1, 2)
             far = np.min(np.hypot(pts[:, None, 0] - a[None, :, 0],

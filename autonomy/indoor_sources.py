@@ -28,6 +28,16 @@ SURVEY_PERIOD_S = 5.0
 #: A lattice point needs known, traversable cells this far round it (m): the path planner
 #: keeps 0.45 m from obstacles.
 SURVEY_CLEAR_M = 0.6
+#: A comm point with another robot standing (tracked, slower than ``STANDING_MPS``) within
+#: this is taken (m): robots that delivered stay at their points, and the trip of the next
+#: robot there ended stuck behind them (ENRICH seed 1's drain: Spot at (9.1, 2.4), its
+#: point 0.75 m from the parked Husky and ANYmal).
+STANDING_ROBOT_M = 1.3
+STANDING_MPS = 0.3
+#: Comm points keep this clear of the doorways' and ramps' slow zones (m): a robot parked in
+#: a doorway blocks every robot behind it (there, the Husky and ANYmal stood in the entry
+#: doorway).
+DOORWAY_CLEAR_M = 1.0
 #: New survey tasks per cycle, at most.
 SURVEY_MAX_NEW = 8
 
@@ -45,17 +55,31 @@ class ReturnToCommSource(TaskSource):
             for t in mine:
                 ctx.cancel_task(t.id)
             return
+        tracked = ctx.tracked_robots()
+        standing = [(float(r[0]), float(r[1])) for r in tracked
+                    if math.hypot(r[2], r[3]) < STANDING_MPS]
+        if mine and not comms.link_ok and any(
+                math.hypot(mine[0].x - sx, mine[0].y - sy) < STANDING_ROBOT_M for sx, sy in standing):
+            # Someone stands on the point: the trip goes to another (the point is avoided
+            # below while the robot is still seen there).
+            for t in mine:
+                ctx.cancel_task(t.id)
+            mine = []
         # Made only while the link is down; kept while overdue messages are still not
         # acknowledged (a frame sent on the way in may still be queued on the narrow link:
         # leaving at the first bar of signal lost it).
         if mine or comms.link_ok:
             return
         x, y = ctx.position()
-        # Other robots' trips are in the replica: their comm points are left to them.
+        # Other robots' trips are in the replica: their comm points are left to them; so are
+        # the places where the robot sees another robot standing.
         taken = [(t.x, t.y) for t in ctx.tasks() if t.kind == "return_to_comm"
                  and t.stage == Stage.LIVE and t.params.get("robot") != ctx.robot_id]
+        zones = np.asarray(getattr(ctx.config, "slow_zones", ()), float).reshape(-1, 5)[:, :4]
+        keep_clear = zones + np.array([-1.0, -1.0, 1.0, 1.0]) * DOORWAY_CLEAR_M
         goal = comms.map.nearest_good(x, y, comms.config.good_quality, ctx.path_distances,
-                                      interior_m=comms.config.interior_m, avoid=taken)
+                                      interior_m=comms.config.interior_m,
+                                      avoid=taken + standing, keep_clear=keep_clear)
         if goal is None:
             return  # nowhere measured good yet: keep working, the messages keep
         comms.trips += 1

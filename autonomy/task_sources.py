@@ -61,6 +61,10 @@ class TaskSourceContext(Protocol):
     def tasks(self) -> Iterable[Task]:
         """The robot's replica of the task database."""
 
+    def tracked_robots(self) -> np.ndarray:
+        """Other robots the robot's own perception tracks now, rows (x, y, vx, vy); empty
+        without a tracker. What it sees, not what it was told."""
+
     def live_near(self, kind: str, xy: np.ndarray, radius: float, include_done: bool) -> bool:
         """Whether a task of ``kind`` (not cancelled; done too when ``include_done``) lies
         within ``radius`` of ``xy``."""

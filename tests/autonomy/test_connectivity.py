@@ -259,3 +259,52 @@ def test_a_strip_of_good_readings_gives_a_comm_point_away_from_the_doorway() -> 
         m.record(ix + 0.5, 1.5, 1.0 if ix < 8 else 0.0)
     p = m.nearest_good(12.0, 1.5, 0.3, interior_m=2.0)
     assert p == (6.5, 1.5)  # its cell 2 m from the first bad one (x 8-9)
+
+
+def test_no_comm_point_in_a_doorway_while_another_place_is_good() -> None:
+    m = ConnectivityMap((0, 0, 20, 20), 1.0)
+    for ix in range(8):
+        for iy in range(4):  # a 4 m strip of coverage, its east end at the doorway (x = 8)
+            m.record(ix + 0.5, iy + 0.5, 1.0)
+    door = np.array([[6.2, 0.0, 9.8, 4.0]])  # the sill's slow zone, grown by 1 m
+    assert m.nearest_good(12.0, 1.5, 0.3) == (7.5, 1.5)
+    p = m.nearest_good(12.0, 1.5, 0.3, keep_clear=door)
+    assert p is not None and p[0] < 6.2
+    # Nothing outside the zone: the zone's own points stay (a trip somewhere beats none).
+    assert m.nearest_good(12.0, 1.5, 0.3, keep_clear=np.array([[0.0, 0.0, 9.0, 4.0]])) is not None
+
+
+def test_a_trip_whose_comm_point_another_robot_stands_on_goes_elsewhere() -> None:
+    # The drain of ENRICH seed 1: two robots that had delivered stood at the comm points by
+    # the entry doorway, and the third, sent to a point 0.75 m from them, was stuck behind
+    # them until the drain ended. Seeing a robot stand on its point, it takes another.
+    net = SimNetwork(np.random.default_rng(0), LinkParams(latency_s=0.0, bandwidth_Bps=1e6),
+                     LinkParams(latency_s=0.0, bandwidth_Bps=1e6))
+    net.add_node("mc", (1.0, 10.0))
+    a = _agent(net)
+    for ix in range(5):
+        for iy in range(20):
+            a.comms.observe(ix + 0.5, iy + 0.5, 0.9)
+    for ix in range(5, 20):
+        a.comms.observe(ix + 0.5, 10.5, 0.0)
+    obs0 = Observation(0.0, 15.0, 10.0, 0.0, scan_points=_flat_scan(),
+                       sensor_origin=np.array([15.0, 10.0, 0.5]), link=0.0)
+    a.perceive(obs0)
+    a.share.refresh_local()
+    a.send_to_mc("result", b"r", 0.0)
+    a.comms.outbox.waiting[0].urgent = True
+    a.decide(Observation(0.5, 15.0, 10.0, 0.0, link=0.0, tracks=np.zeros((0, 4))))
+    trip = [t for t in a.node.db.tasks if t.kind == "return_to_comm" and t.stage.name == "LIVE"]
+    assert len(trip) == 1
+    first = (trip[0].x, trip[0].y)
+    # Another robot now stands 0.5 m from that point, and this one sees it.
+    standing = np.array([[first[0] + 0.5, first[1], 0.0, 0.0]])
+    a.decide(Observation(1.0, 8.0, 10.0, math.pi, link=0.0, tracks=standing))
+    live = [t for t in a.node.db.tasks if t.kind == "return_to_comm" and t.stage.name == "LIVE"]
+    assert len(live) == 1 and live[0].id != trip[0].id
+    assert math.dist((live[0].x, live[0].y), standing[0, :2]) >= 1.3
+    # A robot only walking past the point (1 m/s) takes nothing.
+    passing = np.array([[live[0].x + 0.5, live[0].y, 1.0, 0.0]])
+    a.decide(Observation(1.5, 8.0, 10.0, math.pi, link=0.0, tracks=passing))
+    again = [t for t in a.node.db.tasks if t.kind == "return_to_comm" and t.stage.name == "LIVE"]
+    assert [t.id for t in again] == [live[0].id]

@@ -60,13 +60,6 @@ def test_a_short_enrich_run_maps_counts_and_keeps_every_message(short_run) -> No
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason=(
-    "issue 14, open: the drain does not always bring every message back. Seed 1, 90 s: "
-    "ANYmal and the Husky deliver and stay at their comm points by the entry doorway "
-    "(6-7, 1.7-1.8); Spot, bound for (7.0, 2.0), is stuck at (9.0, 2.2) and finds no path "
-    "to any other good place either (replacing its trip: 'no path' within 0.5 s), so 3 "
-    "messages are still queued after 300 s of drain. Not strict: which robot jams where "
-    "moves with a CPU's floating point, so another machine may pass it."))
 def test_the_drain_brings_every_message_back(short_run) -> None:
     dz = short_run["dead_zones"]
     assert dz["queued_at_end"] == 0 and dz["undelivered_at_end"] == 0
