@@ -1,6 +1,6 @@
 """On-robot health estimation from the robot's own signals (paper §2.5).
 
-Damage is felt, not read from a flag. Three signals, each a slow moving average:
+Damage is felt, not read from a flag. Four signals, each a moving average:
 
 * **torque saturation per limb** — the fraction of time any joint of a leg (or a wheel) runs
   at its current limit. A motor that lost torque hits its limit whenever the leg carries
@@ -12,6 +12,12 @@ Damage is felt, not read from a flag. Three signals, each a slow moving average:
   (its rate-limited command, which a slope-capped gait lowers on purpose), not the
   planner's wish, so a robot that slows by design does not read as hurt.
 * **mean effort** — |actuator force| / limit over all actuators.
+* **drive saturation** — the same saturated fraction for a wheeled robot's drive wheels
+  (velocity servos), scored while it drives *or turns in place*, with a lower healthy
+  baseline and a shorter average: a healthy skid-steer wheel reaches its limit only on a
+  torque peak (≤ 0.14 of any 5 s of driving on ESRIC seeds 1-3), a wheel that lost 60 % of
+  its torque on every push off a rock or scrub of a turn (docs/design.md §3.11). The
+  legs' baseline hid it: the Husky's front wheels at 40 % torque read ≥ 0.985 before.
 
 Each maps its excess over a healthy baseline to lost health; health is in [floor, 1] and
 0 while the robot is down.
@@ -51,6 +57,13 @@ class HealthConfig:
         min_speed: Commands slower than this are not scored (standing still says little).
         recover_tau_s: Time constant with which the assessed health climbs back toward the
             estimate while below full performance, seconds.
+        drive_tau_s: Time constant of the drive limbs' saturation averages, seconds of
+            driving (a wheeled robot drives seldom: a parked Husky feels nothing).
+        healthy_drive_saturation: Saturated fraction of time a healthy drive wheel may show.
+        drive_gain: Health lost per unit of drive saturation above its baseline (of the
+            worst drive limb).
+        drive_min_yaw_rate: Yaw-rate commands at or above this, rad/s, score the drive
+            limbs too (turning in place loads the wheels most).
     """
 
     tau_s: float = 20.0
@@ -65,6 +78,10 @@ class HealthConfig:
     floor: float = 0.05
     min_speed: float = 0.15
     recover_tau_s: float = 300.0
+    drive_tau_s: float = 5.0
+    healthy_drive_saturation: float = 0.15
+    drive_gain: float = 4.0
+    drive_min_yaw_rate: float = 0.2
 
 
 class HealthEstimator:
@@ -73,22 +90,29 @@ class HealthEstimator:
     Args:
         config: Tuning.
         groups: Per actuator, the index of its limb (leg or wheel); None: one limb each.
+        drive: Per limb, whether it is a drive wheel (scored by the drive term, not the
+            limb saturation term); None: no drive limbs (a legged robot).
     """
 
     def __init__(self, config: HealthConfig | None = None,
-                 groups: np.ndarray | None = None) -> None:
+                 groups: np.ndarray | None = None, drive: np.ndarray | None = None) -> None:
         self.config = config or HealthConfig()
         self.error = self.config.healthy_error
         self.effort = self.config.healthy_effort
         self.groups = None if groups is None else np.asarray(groups, int)
         n = 0 if self.groups is None or len(self.groups) == 0 else int(self.groups.max()) + 1
         self.saturation = np.zeros(n)
+        self.drive = np.zeros(n, bool) if drive is None else np.asarray(drive, bool)
+        if len(self.drive) != n:
+            raise ValueError(f"drive names {len(self.drive)} limbs, groups {n}")
+        self._limb = ~self.drive
         self.fallen = False
         self.health = 1.0
         #: The health the robot plans with (see the module docstring).
         self.assessed = 1.0
         self._before_fall: float | None = None
-        self.terms: dict[str, float] = {"error": 0.0, "effort": 0.0, "saturation": 0.0}
+        self.terms: dict[str, float] = {"error": 0.0, "effort": 0.0, "saturation": 0.0,
+                                        "drive": 0.0}
 
     def update(
         self,
@@ -99,6 +123,7 @@ class HealthEstimator:
         fallen: bool = False,
         lost: bool | None = None,
         load_fraction: np.ndarray | None = None,
+        commanded_yaw_rate: float = 0.0,
     ) -> float:
         """Fold one observation in and return the new health.
 
@@ -111,6 +136,8 @@ class HealthEstimator:
             lost: Whether it is down for good (health 0 from then on); by default a fall
                 is taken as for good, as for a robot that cannot right itself.
             load_fraction: Per actuator |force| / its force limit now (for saturation).
+            commanded_yaw_rate: The yaw rate commanded, rad/s (turning in place scores the
+                drive limbs).
         """
         c = self.config
         if fallen and (lost is None or lost):
@@ -125,19 +152,27 @@ class HealthEstimator:
             self.assessed, self._before_fall = self._before_fall, None
         a = min(1.0, dt / c.tau_s)
         moving = commanded_speed >= c.min_speed
+        driving = moving or abs(commanded_yaw_rate) >= c.drive_min_yaw_rate
         if moving:
             rel = abs(commanded_speed - actual_speed) / commanded_speed
             self.error += a * (rel - self.error)
             self.effort += a * (effort_fraction - self.effort)
-            if load_fraction is not None and len(self.saturation):
-                sat = np.zeros(len(self.saturation))
-                np.maximum.at(sat, self.groups, (load_fraction >= c.saturated_at).astype(float))
-                self.saturation += min(1.0, dt / c.saturation_tau_s) * (sat - self.saturation)
-        worst = float(self.saturation.max()) if len(self.saturation) else 0.0
+        if driving and load_fraction is not None and len(self.saturation):
+            sat = np.zeros(len(self.saturation))
+            np.maximum.at(sat, self.groups, (load_fraction >= c.saturated_at).astype(float))
+            if moving:
+                k = min(1.0, dt / c.saturation_tau_s)
+                self.saturation[self._limb] += k * (sat[self._limb] - self.saturation[self._limb])
+            k = min(1.0, dt / c.drive_tau_s)
+            self.saturation[self.drive] += k * (sat[self.drive] - self.saturation[self.drive])
+        limbs, wheels = self.saturation[self._limb], self.saturation[self.drive]
+        worst = float(limbs.max()) if len(limbs) else 0.0
+        worst_wheel = float(wheels.max()) if len(wheels) else 0.0
         self.terms = {
             "error": c.error_gain * max(0.0, self.error - c.healthy_error),
             "effort": c.effort_gain * max(0.0, self.effort - c.healthy_effort),
             "saturation": c.saturation_gain * max(0.0, worst - c.healthy_saturation),
+            "drive": c.drive_gain * max(0.0, worst_wheel - c.healthy_drive_saturation),
         }
         self.health = max(c.floor, min(1.0, 1.0 - sum(self.terms.values())))
         self._assess(dt)

@@ -145,13 +145,14 @@ class RobotSim:
         m = scene.model
         self.actuators = np.array([a for a in range(m.nu) if (mujoco.mj_id2name(
             m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or "").startswith(self.handle.prefix)], int)
-        self.health = HealthEstimator(groups=_limbs(m, self.actuators, self.handle.base_body))
+        self.health = health_estimator(m, self.actuators, self.handle.base_body)
         self.pending_scans: list[tuple[np.ndarray, np.ndarray]] = []
         self.movers: np.ndarray | None = None
         self.results: dict[int, Result] = {}
         self.arm_cmd: ArmPose | None = None
         self.charging = False
         self.cmd_speed = 0.0
+        self.cmd_yaw_rate = 0.0
         self.alive = True
         #: Time alive with health scored, time of it at ``HEALTHY`` or above, the lowest.
         self.health_time_s = 0.0
@@ -285,6 +286,7 @@ class RobotSim:
         h = self.handle
         h.controller.set_goal(cmd.vx, cmd.vy, cmd.wz)
         self.cmd_speed = math.hypot(cmd.vx, cmd.vy)
+        self.cmd_yaw_rate = cmd.wz
         self.charging = cmd.charging
         arm = getattr(h.controller, "arm", None)
         if arm is not None and cmd.arm is not None and cmd.arm != self.arm_cmd:
@@ -374,7 +376,7 @@ class RobotSim:
         # command), not the planner's wish: a gait that slows by design is not hurt.
         tracked = getattr(h.controller, "command", None)
         cmd = self.cmd_speed if tracked is None else float(math.hypot(tracked[0], tracked[1]))
-        self.health.update(dt, cmd, speed, effort, fallen, lost, load)
+        self.health.update(dt, cmd, speed, effort, fallen, lost, load, self.cmd_yaw_rate)
         self.health_time_s += dt
         if self.health.health >= HEALTHY:
             self.healthy_s += dt
@@ -410,6 +412,13 @@ class RobotSim:
         self.lidar = Lidar(self.world, pattern)
 
 
+def health_estimator(model: mujoco.MjModel, actuators: np.ndarray, base: int) -> HealthEstimator:
+    """The health estimator of the robot with these actuators and this base body: its limbs
+    from the body tree, the drive wheels among them from their servos."""
+    limbs = _limbs(model, actuators, base)
+    return HealthEstimator(groups=limbs, drive=_drive_limbs(model, actuators, limbs))
+
+
 def _limbs(model: mujoco.MjModel, actuators: np.ndarray, base: int) -> np.ndarray:
     """Per actuator, the index of its limb: the base's child body its joint hangs from
     (a leg, a wheel, the arm), so the health estimator can tell one limb's strain."""
@@ -421,3 +430,12 @@ def _limbs(model: mujoco.MjModel, actuators: np.ndarray, base: int) -> np.ndarra
             b = int(model.body_parentid[b])
         out.append(roots.setdefault(b, len(roots)))
     return np.array(out, int)
+
+
+def _drive_limbs(model: mujoco.MjModel, actuators: np.ndarray, limbs: np.ndarray) -> np.ndarray:
+    """Per limb, whether it is a drive wheel: all its actuators are velocity servos (bias
+    ``−kv·q̇`` and no position term), as the Husky's wheels; legs and arms hold positions."""
+    bias = model.actuator_biasprm[actuators]
+    velocity = (bias[:, 1] == 0.0) & (bias[:, 2] < 0.0)
+    n = int(limbs.max()) + 1 if len(limbs) else 0
+    return np.array([bool(velocity[limbs == j].all()) for j in range(n)], bool)

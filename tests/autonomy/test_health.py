@@ -100,3 +100,45 @@ def test_a_healthy_robot_is_assessed_at_its_estimate_and_a_fall_is_no_damage() -
     est.update(DT, 1.0, 0.0, 0.5, fallen=True, lost=True)
     est.update(DT, 1.0, 0.9, 0.4)
     assert est.assessed == 0.0  # lost for good
+
+
+# A skid-steer: four wheels (drive limbs) and a six-joint arm.
+WHEELED = np.array([0, 1, 2, 3] + [4] * 6)
+DRIVE = np.array([True, True, True, True, False])
+
+
+def _drive(est: HealthEstimator, seconds: float, rng, sat_front: float, sat_other: float = 0.02,
+           turning: bool = False) -> list[float]:
+    """Drive (or turn in place) with the front wheels at their limit ``sat_front`` of the time."""
+    out = []
+    for _ in range(int(seconds / DT)):
+        load = rng.uniform(0.05, 0.5, 10)
+        load[0:2] = np.where(rng.random(2) < sat_front, 1.0, load[0:2])
+        load[2:4] = np.where(rng.random(2) < sat_other, 1.0, load[2:4])
+        cmd, yaw = (0.0, 1.0) if turning else (0.8, 0.0)
+        out.append(est.update(DT, cmd, 0.8 if cmd else 0.0, float(load.mean()),
+                              load_fraction=load, commanded_yaw_rate=yaw))
+    return out
+
+
+def test_a_weak_drive_wheel_reads_as_damage_though_it_saturates_less_than_a_weak_leg() -> None:
+    """The Husky's front wheels at 40 % torque saturate 0.15-0.3 of their driving time on
+    ESRIC (the legs' 0.2 baseline hid it); a healthy wheel ≤ 0.14 in any 5 s."""
+    rng = np.random.default_rng(6)
+    est = HealthEstimator(groups=WHEELED, drive=DRIVE)
+    h = _drive(est, 120.0, rng, sat_front=0.05) + _drive(est, 30.0, rng, 0.05, turning=True)
+    assert min(h) >= 0.9 and est.terms["drive"] == 0.0
+    h = _drive(est, 10.0, rng, sat_front=0.3)
+    assert h[-1] <= 0.7 and est.terms["drive"] > 0.3 and est.terms["saturation"] == 0.0
+
+
+def test_turning_in_place_scores_the_wheels_but_not_the_legs() -> None:
+    rng = np.random.default_rng(7)
+    wheeled = HealthEstimator(groups=WHEELED, drive=DRIVE)
+    h = _drive(wheeled, 10.0, rng, sat_front=0.5, turning=True)
+    assert h[-1] <= 0.7  # the scrub of a turn loads a weak wheel to its limit
+    legged = HealthEstimator(groups=LIMBS)
+    for _ in range(100):  # a legged robot turning in place: not scored, as before
+        load = np.ones(12)
+        legged.update(DT, 0.0, 0.0, 1.0, load_fraction=load, commanded_yaw_rate=1.0)
+    assert legged.health == 1.0 and legged.terms["drive"] == 0.0

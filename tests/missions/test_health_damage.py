@@ -1,14 +1,23 @@
-"""Issue 12's health floors in physics: a leg with 60 % torque loss reads ≤ 0.7 within 30 s,
+"""Issue 12's health floors in physics: a leg or a drive with 60 % torque loss reads ≤ 0.7 within 30 s,
 while the healthy robots beside it read healthy (≥ 0.9) for ≥ 95 % of the run; and the
 handover (paper §2.5): with that damage on Spot, ANYmal maps more of what is mapped after it
 than it does in the same run undamaged."""
 
 from __future__ import annotations
 
+import math
+
+import mujoco
+import numpy as np
 import pytest
 
+import robots.husky as husky
+from missions.robot_sim import health_estimator
 from missions.runner import Mission, RunOptions
 from missions.scenario import FaultSpec, load_scenario
+from sim.faults import weaken_actuators
+from worlds.generators import make_terrain
+from worlds.mujoco_terrain import add_terrain
 
 DAMAGE_S = 30.0  # Spot walks by then: standing still is not scored
 END_S = DAMAGE_S + 31.0
@@ -68,3 +77,57 @@ def test_anymal_takes_over_exploration_from_the_damaged_spot() -> None:
     healthy, hurt = _share_after(False), _share_after(True)
     assert hurt["anymal"] > healthy["anymal"] + 0.05, (healthy, hurt)
     assert hurt["spot"] < healthy["spot"], (healthy, hurt)
+
+
+# The drive (issue 12): the Husky's front wheels at 40 % torque. Driving straight on flat
+# ground needs under 24 N m a wheel, so only the turns show it: in the scrub of a turn in place
+# the weak wheels run at their limit. The estimator is built as RobotSim builds it.
+HUSKY_DAMAGE_S = 5.0
+
+
+def _husky_health(damage: bool, seconds: float = HUSKY_DAMAGE_S + 30.0) -> list[tuple[float, float]]:
+    """(t, health) every 0.1 s of a Husky on flat ground driving 3 s, turning in place 3 s."""
+    world = make_terrain("flat", 0)
+    spec = mujoco.MjSpec()
+    spec.option.timestep = 0.002
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = 10
+    add_terrain(spec, world)
+    z = world.ground_height(0.0, 0.0) + husky.CAPABILITIES.stand_height + 0.03
+    spec.attach(husky.build_spec().copy(), prefix="husky/",
+                frame=spec.worldbody.add_frame(pos=[0.0, 0.0, z]))
+    m = spec.compile()
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    ctrl = husky.make_controller(m, "husky/")
+    ctrl.reset(m, d)
+    acts = np.array([a for a in range(m.nu) if (mujoco.mj_id2name(
+        m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or "").startswith("husky/")])
+    est = health_estimator(m, acts, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "husky/base"))
+    out: list[tuple[float, float]] = []
+    weakened = False
+    for k in range(int(round(seconds / 0.1))):
+        t = k * 0.1
+        if damage and not weakened and t >= HUSKY_DAMAGE_S:
+            assert len(weaken_actuators(m, "husky/", husky.CAPABILITIES.damage_actuators[0],
+                                        0.6)) == 2
+            weakened = True
+        vx, wz = (0.8, 0.0) if t % 6.0 < 3.0 else (0.0, 1.0)
+        ctrl.set_goal(vx, 0.0, wz)
+        for _ in range(10):  # 100 Hz control, 2 ms physics
+            ctrl.step(m, d)
+            mujoco.mj_step(m, d, 5)
+        load = np.abs(d.actuator_force[acts]) / np.abs(m.actuator_forcerange[acts]).max(axis=1)
+        speed = float(math.hypot(d.qvel[0], d.qvel[1]))
+        est.update(0.1, vx, speed, float(load.mean()), load_fraction=load, commanded_yaw_rate=wz)
+        out.append((t + 0.1, est.health))
+    return out
+
+
+def test_a_weakened_drive_reads_as_damage_within_30_s_and_a_healthy_one_does_not() -> None:
+    healthy = _husky_health(False)
+    assert min(h for _, h in healthy) >= 0.9
+    hurt = _husky_health(True)
+    assert min(h for t, h in hurt if t <= HUSKY_DAMAGE_S) >= 0.9
+    assert min(h for t, h in hurt if HUSKY_DAMAGE_S < t <= HUSKY_DAMAGE_S + 30.0) <= 0.7
