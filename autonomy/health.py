@@ -12,12 +12,14 @@ Damage is felt, not read from a flag. Four signals, each a moving average:
   (its rate-limited command, which a slope-capped gait lowers on purpose), not the
   planner's wish, so a robot that slows by design does not read as hurt.
 * **mean effort** — |actuator force| / limit over all actuators.
-* **drive saturation** — the same saturated fraction for a wheeled robot's drive wheels
-  (velocity servos), scored while it drives *or turns in place*, with a lower healthy
-  baseline and a shorter average: a healthy skid-steer wheel reaches its limit only on a
-  torque peak (≤ 0.14 of any 5 s of driving on ESRIC seeds 1-3), a wheel that lost 60 % of
-  its torque on every push off a rock or scrub of a turn (docs/design.md §3.11). The
-  legs' baseline hid it: the Husky's front wheels at 40 % torque read ≥ 0.985 before.
+* **drive saturation** — for a wheeled robot, the fraction of time *any* of its drive
+  wheels (velocity servos) runs at its limit, scored while it drives *or turns in place*,
+  with a shorter average than the legs': the drive is one limb, because the Husky's two weak
+  front wheels take turns at their limit (their chatter), so each alone reads half of it. A
+  healthy drive saturates on torque peaks only (≤ 0.14 of any 5 s of driving on ESRIC seeds
+  1-3); with the front wheels at 40 % torque, on every push off a rock or scrub of a turn
+  (docs/design.md §3.11). Per wheel against the legs' baseline it went unseen: the Husky
+  read ≥ 0.985 with that damage.
 
 Each maps its excess over a healthy baseline to lost health; health is in [floor, 1] and
 0 while the robot is down.
@@ -59,9 +61,9 @@ class HealthConfig:
             estimate while below full performance, seconds.
         drive_tau_s: Time constant of the drive limbs' saturation averages, seconds of
             driving (a wheeled robot drives seldom: a parked Husky feels nothing).
-        healthy_drive_saturation: Saturated fraction of time a healthy drive wheel may show.
-        drive_gain: Health lost per unit of drive saturation above its baseline (of the
-            worst drive limb).
+        healthy_drive_saturation: Fraction of driving time a healthy drive may show with any
+            of its wheels saturated.
+        drive_gain: Health lost per unit of drive saturation above its baseline.
         drive_min_yaw_rate: Yaw-rate commands at or above this, rad/s, score the drive
             limbs too (turning in place loads the wheels most).
     """
@@ -79,7 +81,7 @@ class HealthConfig:
     min_speed: float = 0.15
     recover_tau_s: float = 300.0
     drive_tau_s: float = 5.0
-    healthy_drive_saturation: float = 0.15
+    healthy_drive_saturation: float = 0.2
     drive_gain: float = 4.0
     drive_min_yaw_rate: float = 0.2
 
@@ -90,8 +92,8 @@ class HealthEstimator:
     Args:
         config: Tuning.
         groups: Per actuator, the index of its limb (leg or wheel); None: one limb each.
-        drive: Per limb, whether it is a drive wheel (scored by the drive term, not the
-            limb saturation term); None: no drive limbs (a legged robot).
+        drive: Per limb, whether it is a drive wheel (the wheels are scored together by the
+            drive term, not by the limb saturation term); None: none (a legged robot).
     """
 
     def __init__(self, config: HealthConfig | None = None,
@@ -106,6 +108,8 @@ class HealthEstimator:
         if len(self.drive) != n:
             raise ValueError(f"drive names {len(self.drive)} limbs, groups {n}")
         self._limb = ~self.drive
+        #: The fraction of driving time any drive wheel runs at its limit (the drive as one).
+        self.drive_saturation = 0.0
         self.fallen = False
         self.health = 1.0
         #: The health the robot plans with (see the module docstring).
@@ -163,16 +167,16 @@ class HealthEstimator:
             if moving:
                 k = min(1.0, dt / c.saturation_tau_s)
                 self.saturation[self._limb] += k * (sat[self._limb] - self.saturation[self._limb])
-            k = min(1.0, dt / c.drive_tau_s)
-            self.saturation[self.drive] += k * (sat[self.drive] - self.saturation[self.drive])
-        limbs, wheels = self.saturation[self._limb], self.saturation[self.drive]
+            if self.drive.any():
+                k = min(1.0, dt / c.drive_tau_s)
+                self.drive_saturation += k * (float(sat[self.drive].max()) - self.drive_saturation)
+        limbs = self.saturation[self._limb]
         worst = float(limbs.max()) if len(limbs) else 0.0
-        worst_wheel = float(wheels.max()) if len(wheels) else 0.0
         self.terms = {
             "error": c.error_gain * max(0.0, self.error - c.healthy_error),
             "effort": c.effort_gain * max(0.0, self.effort - c.healthy_effort),
             "saturation": c.saturation_gain * max(0.0, worst - c.healthy_saturation),
-            "drive": c.drive_gain * max(0.0, worst_wheel - c.healthy_drive_saturation),
+            "drive": c.drive_gain * max(0.0, self.drive_saturation - c.healthy_drive_saturation),
         }
         self.health = max(c.floor, min(1.0, 1.0 - sum(self.terms.values())))
         self._assess(dt)

@@ -107,7 +107,7 @@ WHEELED = np.array([0, 1, 2, 3] + [4] * 6)
 DRIVE = np.array([True, True, True, True, False])
 
 
-def _drive(est: HealthEstimator, seconds: float, rng, sat_front: float, sat_other: float = 0.02,
+def _drive(est: HealthEstimator, seconds: float, rng, sat_front: float, sat_other: float = 0.01,
            turning: bool = False) -> list[float]:
     """Drive (or turn in place) with the front wheels at their limit ``sat_front`` of the time."""
     out = []
@@ -121,15 +121,17 @@ def _drive(est: HealthEstimator, seconds: float, rng, sat_front: float, sat_othe
     return out
 
 
-def test_a_weak_drive_wheel_reads_as_damage_though_it_saturates_less_than_a_weak_leg() -> None:
-    """The Husky's front wheels at 40 % torque saturate 0.15-0.3 of their driving time on
-    ESRIC (the legs' 0.2 baseline hid it); a healthy wheel ≤ 0.14 in any 5 s."""
+def test_a_weak_drive_reads_as_damage_though_each_wheel_saturates_less_than_a_weak_leg() -> None:
+    """The Husky's front wheels at 40 % torque take turns at their limit, each 0.15-0.3 of
+    the driving time on ESRIC (per wheel, against the legs' 0.2 baseline, unseen); the drive
+    as one: any wheel saturated ≤ 0.14 of any 5 s healthy."""
     rng = np.random.default_rng(6)
     est = HealthEstimator(groups=WHEELED, drive=DRIVE)
-    h = _drive(est, 120.0, rng, sat_front=0.05) + _drive(est, 30.0, rng, 0.05, turning=True)
+    h = _drive(est, 120.0, rng, sat_front=0.03) + _drive(est, 30.0, rng, 0.03, turning=True)
     assert min(h) >= 0.9 and est.terms["drive"] == 0.0
-    h = _drive(est, 10.0, rng, sat_front=0.3)
+    h = _drive(est, 10.0, rng, sat_front=0.2)
     assert h[-1] <= 0.7 and est.terms["drive"] > 0.3 and est.terms["saturation"] == 0.0
+    assert float(est.saturation.max()) == 0.0  # the wheels are not scored one by one
 
 
 def test_turning_in_place_scores_the_wheels_but_not_the_legs() -> None:
