@@ -81,8 +81,8 @@ class HealthConfig:
     min_speed: float = 0.15
     recover_tau_s: float = 300.0
     drive_tau_s: float = 5.0
-    healthy_drive_saturation: float = 0.2
-    drive_gain: float = 4.0
+    healthy_drive_saturation: float = 0.18
+    drive_gain: float = 6.0
     drive_min_yaw_rate: float = 0.2
 
 
