@@ -16,7 +16,7 @@ Damage is felt, not read from a flag. Four signals, each a moving average:
   wheels (velocity servos) runs at its limit, scored while it drives *or turns in place*,
   with a shorter average than the legs': the drive is one limb, because the Husky's two weak
   front wheels take turns at their limit (their chatter), so each alone reads half of it. A
-  healthy drive saturates on torque peaks only (≤ 0.14 of any 5 s of driving on ESRIC seeds
+  healthy drive saturates on torque peaks only (≤ 0.11 of any 5 s of driving on ESRIC seeds
   1-3); with the front wheels at 40 % torque, on every push off a rock or scrub of a turn
   (docs/design.md §3.11). Per wheel against the legs' baseline it went unseen: the Husky
   read ≥ 0.985 with that damage.

@@ -124,7 +124,7 @@ def _drive(est: HealthEstimator, seconds: float, rng, sat_front: float, sat_othe
 def test_a_weak_drive_reads_as_damage_though_each_wheel_saturates_less_than_a_weak_leg() -> None:
     """The Husky's front wheels at 40 % torque take turns at their limit, each 0.15-0.3 of
     the driving time on ESRIC (per wheel, against the legs' 0.2 baseline, unseen); the drive
-    as one: any wheel saturated ≤ 0.14 of any 5 s healthy."""
+    as one: any wheel saturated ≤ 0.11 of any 5 s healthy."""
     rng = np.random.default_rng(6)
     est = HealthEstimator(groups=WHEELED, drive=DRIVE)
     h = _drive(est, 120.0, rng, sat_front=0.03) + _drive(est, 30.0, rng, 0.03, turning=True)
