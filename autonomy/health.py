@@ -2,7 +2,7 @@
 
 Damage is felt, not read from a flag. Four signals, each a moving average:
 
-* **torque saturation per limb** — the fraction of time any joint of a leg (or a wheel) runs
+* **torque saturation per limb** — the fraction of time any joint of a leg (or the arm) runs
   at its current limit. A motor that lost torque hits its limit whenever the leg carries
   load; a healthy one seldom does. This is what sees a weakened leg: measured on ESRIC
   seed 1, Spot's left-front leg saturated 0.43 of the time after a 60 % torque loss against
@@ -19,7 +19,7 @@ Damage is felt, not read from a flag. Four signals, each a moving average:
   healthy drive saturates on torque peaks only (≤ 0.11 of any 5 s of driving on ESRIC seeds
   1-3); with the front wheels at 40 % torque, on every push off a rock or scrub of a turn
   (docs/design.md §3.11). Per wheel against the legs' baseline it went unseen: the Husky
-  read ≥ 0.985 with that damage.
+  read 0.71 / 0.98 / 0.98 with that damage (ESRIC seeds 1-3).
 
 Each maps its excess over a healthy baseline to lost health; health is in [floor, 1] and
 0 while the robot is down.
@@ -59,7 +59,7 @@ class HealthConfig:
         min_speed: Commands slower than this are not scored (standing still says little).
         recover_tau_s: Time constant with which the assessed health climbs back toward the
             estimate while below full performance, seconds.
-        drive_tau_s: Time constant of the drive limbs' saturation averages, seconds of
+        drive_tau_s: Time constant of the drive saturation average, seconds of
             driving (a wheeled robot drives seldom: a parked Husky feels nothing).
         healthy_drive_saturation: Fraction of driving time a healthy drive may show with any
             of its wheels saturated.
