@@ -21,7 +21,8 @@ import yaml
 # The key figures of a run, in table order; timing figures last (they are not results: they
 # differ from run to run and engine to engine, everything else is a function of the inputs).
 FIGURES = ("t99_s", "t95_s", "coverage_final", "falls", "slips", "t80_science_s", "lost",
-           "double_owned", "rocks_analysed")
+           "double_owned", "rocks_analysed", "fixtures_verified", "queued_at_end",
+           "source_error_max_m")
 TIMING = ("real_time_factor", "wall_s")
 
 
@@ -99,15 +100,27 @@ def run_point(mission: str, overrides: list[str], seed: int, duration: float | N
     from missions.scenario import load_scenario
 
     scn = load_scenario(mission, [*overrides, f"seed={seed}"])
-    s = run_scenario(scn, RunOptions(duration_s=duration, stop_at_coverage=stop, record=False))
+    return run_figures(run_scenario(scn, RunOptions(duration_s=duration, stop_at_coverage=stop,
+                                                    record=False)))
+
+
+def run_figures(s: dict) -> dict:
+    """A run summary's key figures (a sweep row's results). A mission without an evaluation
+    term (indoor missions have no science, outdoor ones no fixtures) gives None for its
+    figures; an ENRICH sweep failed every run on the missing science term."""
     c, rel = s["coverage"], s["reliability"]
+    fx, dz, rad = s.get("fixtures"), s.get("dead_zones"), s.get("radiation")
+    errors = [src.get("error_m") for src in (rad or {}).get("sources", [])]
     return {
         "t99_s": c["t99_s"], "t95_s": c["t95_s"], "coverage_final": c["final"],
         "falls": sum(r["falls"] for r in s["robots"].values()),
         "slips": sum(r.get("slips", 0) for r in s["robots"].values()),
         "t80_science_s": s.get("science", {}).get("t80_science_s"),
         "lost": rel["lost"], "double_owned": rel["double_owned"],
-        "rocks_analysed": s["science"]["rocks_analysed"],
+        "rocks_analysed": s.get("science", {}).get("rocks_analysed"),
+        "fixtures_verified": None if fx is None else fx.get("verified_by_robots"),
+        "queued_at_end": None if dz is None else dz.get("queued_at_end"),
+        "source_error_max_m": (None if not errors or None in errors else max(errors)),
         "physics_diverged": s.get("physics_diverged"),
         "sim_s": s["sim_s"],
         "real_time_factor": s["real_time_factor"], "wall_s": s["wall_s"],

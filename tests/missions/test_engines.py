@@ -175,3 +175,27 @@ def test_grid_values_split_like_yaml_values() -> None:
     assert len(pts) == 6 and pts[0] == [("planner.depth", "1"), ("planner.period_s", "1")]
     assert pts[1] == [("planner.depth", "1"), ("planner.period_s", "2")]
     assert points([]) == [[]]  # no grid: the base scenario over the seeds
+
+
+def _summary(**extra) -> dict:
+    robot = {"falls": 1, "slips": 2}
+    return {"coverage": {"t99_s": 500.0, "t95_s": 400.0, "final": 0.995},
+            "reliability": {"lost": 0, "double_owned": 0}, "robots": {"a": robot, "b": robot},
+            "sim_s": 510.0, "real_time_factor": 4.0, "wall_s": 127.5, **extra}
+
+
+def test_a_sweep_row_takes_the_figures_each_mission_has() -> None:
+    # ENRICH has no science term: every run of an ENRICH sweep failed on it (KeyError).
+    from missions.sweep import run_figures
+
+    indoor = run_figures(_summary(
+        fixtures={"verified_by_robots": 4}, dead_zones={"queued_at_end": 0},
+        radiation={"sources": [{"error_m": 0.2}, {"error_m": 0.7}]}))
+    assert indoor["rocks_analysed"] is None and indoor["t80_science_s"] is None
+    assert (indoor["fixtures_verified"], indoor["queued_at_end"], indoor["source_error_max_m"]) == (4, 0, 0.7)
+    assert indoor["falls"] == 2 and indoor["slips"] == 4
+    outdoor = run_figures(_summary(science={"rocks_analysed": 9, "t80_science_s": 300.0}))
+    assert outdoor["rocks_analysed"] == 9 and outdoor["fixtures_verified"] is None
+    # A source never located reads None, not the largest of the others.
+    missed = run_figures(_summary(radiation={"sources": [{"error_m": 0.2}, {"error_m": None}]}))
+    assert missed["source_error_max_m"] is None
