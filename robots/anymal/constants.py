@@ -194,4 +194,9 @@ CAUTION = CautionParams(rate_threshold=7.0, tilt_threshold=0.6, slip_threshold=0
 
 # Self-righting (robots/quadruped/recovery.py) [EST]: settle 1 s, roll, fold, stand 1.5 s, up
 # to 4 tries; the real robot's get-up takes a few seconds too.
-RECOVERY = RecoveryParams()
+RECOVERY = RecoveryParams(
+    side_phases=(((-0.93, -1.94, 1.89), (0.14, -2.12, 2.67)),
+                 ((-0.69, 0.06, 0.40), (0.43, -1.39, 0.38))),
+    roll_s=3.0,
+    settle_s=1.5,
+)

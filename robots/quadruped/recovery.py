@@ -33,6 +33,9 @@ from robots.quadruped.ik import leg_ik
 #: Columns LF, RF, LH, RH: +1 for the left legs, -1 for the right.
 _SIDE = np.array([1.0, -1.0, 1.0, -1.0])
 
+#: One leg group's pose in a roll: (abduction fraction, hip flexion rad, knee rad).
+Pose3 = tuple[float, float, float]
+
 
 @dataclass(frozen=True)
 class RecoveryParams:
@@ -62,6 +65,15 @@ class RecoveryParams:
         lever_kfe: Knee angle of the roll's straight legs, rad (magnitude).
         tuck_kfe: Knee angle of tucked upper legs, rad (magnitude).
         swing_s: Time the roll swings the legs round before the low legs press down, s.
+        back_roll: Roll about the body's long axis past which the body lies on its back
+            (or nearly): the roll first shifts the legs' weight towards a side, rad.
+        back_s: Time of that shift, s (then the side roll follows).
+        side_phases: The side roll as a sequence of poses, each ``(low, up)``: the legs of
+            the lower side and of the upper side as (abduction, hip flexion, knee) —
+            abduction as a fraction of its range, +1 towards the lower side's limit, -1 the
+            other way; hip flexion and knee in rad, signed as the standing pose's. None:
+            the swing-back and lever moves above.
+        phase_s: Time of each of ``side_phases``, s (the last is held to ``roll_s``).
     """
 
     settle_s: float = 1.0
@@ -82,6 +94,10 @@ class RecoveryParams:
     lever_kfe: float = 0.25
     tuck_kfe: float = 2.6
     swing_s: float = 1.0
+    back_roll: float = math.radians(120.0)
+    back_s: float = 1.5
+    side_phases: tuple[tuple[Pose3, Pose3], ...] | None = None
+    phase_s: float = 1.0
 
 
 class SelfRighting:
@@ -109,11 +125,14 @@ class SelfRighting:
         self._lever_hfe = np.clip(sgn[1] * p.lever_hfe, self._lo[1], self._hi[1])
         self._lever_kfe = np.clip(sgn[2] * p.lever_kfe, self._lo[2], self._hi[2])
         self._tuck_kfe = np.clip(sgn[2] * p.tuck_kfe, self._lo[2], self._hi[2])
+        self._sgn = sgn
         self.state = self.DONE
         self.tries = 0
         self._t0 = 0.0
         self._side = 1.0
         self._lean = False
+        self._side_t0: float | None = None
+        self._back_t0 = 0.0
         self._from: np.ndarray | None = None
 
     @property
@@ -165,6 +184,27 @@ class SelfRighting:
             q[2] = np.where(low, q[2], self._tuck_kfe)
         return np.clip(q, self._lo, self._hi)
 
+    def _group_pose(self, lower: float, low: Pose3, up: Pose3) -> np.ndarray:
+        """Joint targets from one pose per leg group (the lower side's legs, the upper
+        side's); see ``RecoveryParams.side_phases``."""
+        q = np.empty((3, 4))
+        for i in range(4):
+            u, hfe, kfe = low if _SIDE[i] == lower else up
+            lo, hi = self._lo[0, i], self._hi[0, i]
+            # Towards the lower side is +y on the left (the high end of the range), -y on
+            # the right: the range read from the lower side's point of view.
+            near, far = (hi, lo) if lower > 0 else (lo, hi)
+            q[0, i] = u * near if u > 0 else -u * far
+            q[1, i] = self._sgn[1, i] * hfe
+            q[2, i] = self._sgn[2, i] * kfe
+        return np.clip(q, self._lo, self._hi)
+
+    def _back_pose(self, lower: float) -> np.ndarray:
+        """On the back: every leg straight and abducted to its limit towards the side that
+        is to go down; the legs' weight tips the body off its back onto that side."""
+        straight = (1.0, 0.0, abs(self.params.lever_kfe))
+        return self._group_pose(lower, straight, straight)
+
     def _lever_pose(self, lower: float) -> np.ndarray:
         """Leaning on the lower legs: they stretch and abduct outward, pushing the low side
         up, while the upper legs fold and spread outward to land on."""
@@ -190,6 +230,8 @@ class SelfRighting:
         tilt = math.acos(min(1.0, max(-1.0, up)))
         el = t - self._t0
         s = self.state
+        # Roll about the body's long axis: 0 upright, +90° on the left side, ±180° on the back.
+        phi = math.atan2(-float(rot[2, 1]), up)
         if s == self.SETTLE:
             if el >= p.settle_s:
                 if tilt > p.upright_tilt:
@@ -200,18 +242,31 @@ class SelfRighting:
                     else:
                         self._side = 1.0 if self.tries % 2 == 0 else -1.0
                     self._lean = tilt < p.lever_tilt
+                    self._side_t0 = None if abs(phi) > p.back_roll else t
+                    self._back_t0 = t
                     self._enter(self.ROLL, t, q)
                 else:
                     self._enter(self.FOLD, t, q)
+            if p.side_phases:
+                # The phased roll starts from the legs in the standing pose (as it was
+                # tuned): they move there while the body settles.
+                return self._blend(self._pose(1.0), el / (0.5 * p.settle_s))
             return self._from
         if s == self.ROLL:
             if tilt <= p.rolled_tilt:
                 self._enter(self.FOLD, t, q)
-            elif el >= p.roll_s:
+            elif el >= p.roll_s + (0.0 if self._side_t0 is None else self._side_t0 - self._t0):
                 self._retry(t, q)
+            if self._side_t0 is None:
+                if t - self._back_t0 < p.back_s:
+                    return self._back_pose(self._side)
+                self._side_t0 = t  # off its back: the side roll from here
+            if p.side_phases:
+                k = min(int((t - self._side_t0) / p.phase_s), len(p.side_phases) - 1)
+                return self._group_pose(self._side, *p.side_phases[k])
             if self._lean:
                 return self._lever_pose(self._side)
-            return self._roll_pose(self._side, el >= p.swing_s)
+            return self._roll_pose(self._side, t - self._side_t0 >= p.swing_s)
         if s == self.FOLD:
             if tilt > p.upright_tilt:
                 self._enter(self.SETTLE, t, q)  # tipped back while folding: roll again

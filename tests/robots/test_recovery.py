@@ -105,8 +105,9 @@ def test_lunar_gravity_stretches_the_gait_and_spot_walks() -> None:
 
 
 @pytest.mark.parametrize("kind", ["spot", pytest.param("anymal", marks=pytest.mark.xfail(
-    strict=True, reason="ANYmal's roll from its side does not tip it onto its belly yet: it "
-    "ends on its back and gives up (docs/design.md §4.5)"))])
+    strict=True, reason="ANYmal pushed over lands leaning ~55° on its side, legs under it; neither "
+    "the lever nor the phased roll (tuned lying flat on a side) rolls it from there: it "
+    "gives up (docs/design.md §4.5)"))])
 def test_pushed_over_onto_its_side_it_stands_again_within_20_s(kind: str) -> None:
     """A shove at the body's side rolls the standing robot onto its side (the push is real
     physics, applied as an external force); it rolls to its belly and stands again."""
@@ -146,3 +147,27 @@ def test_pushed_over_onto_its_side_it_stands_again_within_20_s(kind: str) -> Non
     rot = d.xmat[h.base_body].reshape(3, 3)
     assert rot[2, 2] > math.cos(math.radians(20.0))
     assert d.xpos[h.base_body][2] > 0.8 * h.capabilities.stand_height  # flat ground at z = 0
+
+
+def test_anymal_on_its_back_rolls_onto_a_side_and_stands_within_20_s() -> None:
+    """Dropped on its back, ANYmal's legs swing to one side (their weight tips it off its
+    back) and its phased side roll brings it onto its belly; it stands again in physics."""
+    scene, h = _scene("anymal")
+    c = h.controller
+    m, d = scene.model, scene.data
+    d.qpos[h.qpos_adr + 2] = 0.3
+    d.qpos[h.qpos_adr + 3 : h.qpos_adr + 7] = [0.0, 1.0, 0.0, 0.0]  # rolled 180° about x
+    mujoco.mj_forward(m, d)
+    _run(scene, h, 0.5)
+    assert c.fallen and c.recovering
+    down_at = d.time
+    up_at = None
+    while d.time < down_at + 20.0 and up_at is None:
+        _run(scene, h, 0.1)
+        if not c.fallen:
+            up_at = d.time
+    assert up_at is not None, "still down 20 s after landing on its back"
+    assert c.recoveries == 1 and not c.gave_up
+    rot = d.xmat[h.base_body].reshape(3, 3)
+    assert rot[2, 2] > math.cos(math.radians(20.0))
+    assert d.xpos[h.base_body][2] > 0.8 * h.capabilities.stand_height
