@@ -183,6 +183,10 @@ GAIT = TrotParams(
     # drove the leg over the top (HFE target 3.5 rad), the foot ended its swing 0.68 m up
     # and the footholds' plane read that as a fall (the body stood upright 0.5 m up).
     max_swing_lift=0.2,
+    # Edge guard [EST] traced: desert seed 1 (600 s) ANYmal trotted at 0.6 m/s over a dune
+    # crest onto its slip face (2° to 41° within 0.8 m; friction 0.8 holds to 38.7°) and
+    # fell at 61.9 s; the inclination around the base (steep_*) saw it only once on it.
+    edge_max_deg=28.0,
 )
 
 # Cautious slowdown (robots/quadruped/caution.py, issue 13 item 6), off in GAIT (ESRIC keeps

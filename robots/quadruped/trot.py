@@ -123,6 +123,11 @@ class TrotParams:
             (None: ``attitude_follow``).
         steep_probe: The ground's inclination is taken over this distance to each side
             of the base (from the terrain heights, rocks left out), m.
+        edge_max_deg: Edge guard: no walking on towards ground steeper than this ahead
+            (the inclination at ``edge_ahead`` m along the walking direction, from the
+            terrain heights, rocks left out), deg; turning and walking elsewhere go on.
+            90: off.
+        edge_ahead: Where ahead the edge guard looks, m.
         weight_by_position: Share the weight over the stance feet by their horizontal
             position relative to the base (zero moment about it) instead of equally.
         settle_start: Do not open the first swing until the feet are loaded (a robot
@@ -193,6 +198,8 @@ class TrotParams:
     steep_widen: float = 0.0
     steep_attitude: float | None = None
     steep_probe: float = 0.5
+    edge_max_deg: float = 90.0
+    edge_ahead: tuple[float, ...] = (0.6, 1.0)
     weight_by_position: bool = False
     settle_start: bool = False
     caution: CautionParams | None = None
@@ -378,6 +385,9 @@ class TrotController:
         self._steep = 0.0
         self._incl = 0.0
         self._incl_t = -math.inf
+        self._edge_t = -math.inf
+        self._edge = False
+        self.edge_stops = 0
 
     def set_goal(self, vx: float, vy: float, wz: float) -> None:
         """Set the body-frame velocity goal (m/s, m/s, rad/s); clamped to the limits."""
@@ -508,6 +518,27 @@ class TrotController:
             self._incl = math.degrees(math.atan(math.hypot(h[0] - h[1], h[2] - h[3]) / (2 * d)))
             self._incl_t = t
         return self._incl
+
+    def _steep_ahead(self, t: float, px: float, py: float, dx: float, dy: float) -> bool:
+        """Whether the ground ``edge_ahead`` m along the unit direction (dx, dy) is steeper
+        than ``edge_max_deg`` (re-sampled every 0.1 s; rocks left out)."""
+        if t - self._edge_t < 0.1 and t >= self._edge_t:
+            return self._edge
+        self._edge_t = t
+        raw = self._field.height_fn if self._field is not None else self.height_fn
+        d = 0.5 * self.params.steep_probe
+        xs, ys = [], []
+        for a in self.params.edge_ahead:
+            cx, cy = px + a * dx, py + a * dy
+            xs += [cx + d, cx - d, cx, cx]
+            ys += [cy, cy, cy + d, cy - d]
+        h = np.asarray(raw(np.array(xs), np.array(ys)), float).reshape(-1, 4)
+        g = np.hypot(h[:, 0] - h[:, 1], h[:, 2] - h[:, 3]) / (2 * d)
+        edge = bool(np.degrees(np.arctan(g.max())) > self.params.edge_max_deg)
+        if edge and not self._edge:
+            self.edge_stops += 1
+        self._edge = edge
+        return edge
 
     def _sense_caution(self, caution: Caution, t: float, roll_d: float, pitch_d: float,
                        r20: float, r21: float, r22: float, wx: float, wy: float,
@@ -826,6 +857,13 @@ class TrotController:
             gvx *= ks
             gvy *= ks
             gwz *= 1.0 - u * (1.0 - p.steep_yaw)
+        if p.edge_max_deg < 90.0 and self.height_fn is not None:
+            gsp = math.hypot(gvx, gvy)
+            if gsp > 0.05:
+                cy_, sy_ = math.cos(yaw), math.sin(yaw)
+                if self._steep_ahead(t, px, py, (cy_ * gvx - sy_ * gvy) / gsp,
+                                     (sy_ * gvx + cy_ * gvy) / gsp):
+                    gvx = gvy = 0.0  # an edge ahead: stop short of it (turning goes on)
         caution = self.caution
         if caution is not None and caution.level > 0.0:
             kc = caution.speed_factor()
