@@ -211,8 +211,14 @@ class HuskyController:
         gains: SkidSteerGains | None = None,
         arm_out_speed: float = 0.2,
         arm_out_yaw_rate: float = 0.3,
+        tip_margin: float = 0.08,
     ) -> None:
         self.prefix = prefix
+        self.tip_margin = tip_margin
+        #: Times the tipping guard pulled the arm in (the whole robot's centre of mass came
+        #: within ``tip_margin`` of the wheels' support rectangle).
+        self.tip_stops = 0
+        self._tip_at: tuple[float, float] | None = None
         self.arm_out_speed = arm_out_speed
         self.arm_out_yaw_rate = arm_out_yaw_rate
         self._goal = (0.0, 0.0, 0.0)
@@ -257,7 +263,39 @@ class HuskyController:
             self._capped = deployed
         self.drive.step(model, data)
         if self.arm is not None:
+            self._tip_guard(data)
             self.arm.step(model, data)
+
+    def support_margin(self, data: mujoco.MjData) -> float:
+        """How far inside the wheels' support rectangle the whole robot's centre of mass
+        projects along gravity onto the wheels' contact plane, m (negative: outside)."""
+        b = self.drive._base
+        rot = data.xmat[b].reshape(3, 3)
+        com = rot.T @ (data.subtree_com[b] - data.xpos[b])
+        g = -rot[2]  # gravity's direction in the base frame (rows of R are world axes)
+        gz = g[2] if abs(g[2]) > 1e-3 else -1e-3
+        s = (-C.WHEEL_RADIUS - com[2]) / gz
+        x, y = com[0] + s * g[0], com[1] + s * g[1]
+        return min(0.5 * C.WHEELBASE - abs(x), 0.5 * C.TRACK - abs(y))
+
+    def _tip_guard(self, data: mujoco.MjData) -> None:
+        """Tipping check: with the arm out, a centre of mass within ``tip_margin`` of the
+        support rectangle's edge (the arm reaching downhill on a slope) stows the arm, and
+        it stays stowed until the base has moved 0.5 m (another stand-off)."""
+        arm = self.arm
+        p = data.xpos[self.drive._base]
+        if self._tip_at is not None:
+            if math.hypot(p[0] - self._tip_at[0], p[1] - self._tip_at[1]) > 0.5:
+                self._tip_at = None
+            elif not arm.stow_commanded:
+                arm.move_named("stowed")
+            return
+        if arm.stowed or arm.stow_commanded:
+            return
+        if self.support_margin(data) < self.tip_margin:
+            self.tip_stops += 1
+            self._tip_at = (float(p[0]), float(p[1]))
+            arm.move_named("stowed")
 
     @property
     def fallen(self) -> bool:

@@ -410,6 +410,13 @@ class ArmController(FixtureWorkArm):
         return self._reached and self._failure is None
 
     @property
+    def stow_commanded(self) -> bool:
+        """Whether the latest goal (pending or under way) is the stowed pose."""
+        if self._pending is not None:
+            return self._pending[0] == "joints" and bool(np.all(self._pending[1] == _STOWED))
+        return self._goal_stowed
+
+    @property
     def exact(self) -> bool:
         """Whether the last pose goal had an exact IK solution (False: out of reach)."""
         return self._exact
