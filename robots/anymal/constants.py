@@ -196,8 +196,11 @@ GAIT = TrotParams(
 # thresholds sit above those. [EST] tuned
 CAUTION = CautionParams(rate_threshold=7.0, tilt_threshold=0.6, slip_threshold=0.08)
 
-# Self-righting (robots/quadruped/recovery.py) [EST]: settle 1 s, roll, fold, stand 1.5 s, up
-# to 4 tries; the real robot's get-up takes a few seconds too.
+# Self-righting (robots/quadruped/recovery.py) [EST]: settle 1.5 s (the legs go to the standing
+# pose), roll, fold, stand 1.5 s, up to 4 tries; the real robot's get-up takes a few seconds too.
+# The side roll's two phases [EST] searched: 120 random trials from ANYmal lying still on its
+# left side; this one also rolled it from its right side and from its back edge (130°) both
+# ways (docs/design.md §4.5). Spot's swing-back move rolled ANYmal onto its back.
 RECOVERY = RecoveryParams(
     side_phases=(((-0.93, -1.94, 1.89), (0.14, -2.12, 2.67)),
                  ((-0.69, 0.06, 0.40), (0.43, -1.39, 0.38))),

@@ -202,6 +202,10 @@ class HuskyController:
         gains: Drive gains.
         arm_out_speed: Forward speed cap while the arm is out, m/s.
         arm_out_yaw_rate: Yaw rate cap while the arm is out, rad/s.
+        tip_margin: Tipping check: with the arm out, a centre of mass closer than this to
+            the support rectangle's edge stows the arm, m [EST]: on flat ground the grind
+            pose 1.2 m ahead leaves 9 cm, so 4 cm fires on ~8-10° facing downhill at full
+            reach (desert seed 4 tipped over on 18°); 8 cm fired on nearly every slope.
     """
 
     def __init__(
@@ -211,7 +215,7 @@ class HuskyController:
         gains: SkidSteerGains | None = None,
         arm_out_speed: float = 0.2,
         arm_out_yaw_rate: float = 0.3,
-        tip_margin: float = 0.08,
+        tip_margin: float = 0.04,
     ) -> None:
         self.prefix = prefix
         self.tip_margin = tip_margin
