@@ -183,6 +183,10 @@ GAIT = TrotParams(
     # drove the leg over the top (HFE target 3.5 rad), the foot ended its swing 0.68 m up
     # and the footholds' plane read that as a fall (the body stood upright 0.5 m up).
     max_swing_lift=0.2,
+    # Edge guard [EST] traced: desert seed 1 (600 s) ANYmal trotted at 0.6 m/s over a dune
+    # crest onto its slip face (2° to 41° within 0.8 m; friction 0.8 holds to 38.7°) and
+    # fell at 61.9 s; the inclination around the base (steep_*) saw it only once on it.
+    edge_max_deg=28.0,
 )
 
 # Cautious slowdown (robots/quadruped/caution.py, issue 13 item 6), off in GAIT (ESRIC keeps
@@ -192,6 +196,14 @@ GAIT = TrotParams(
 # thresholds sit above those. [EST] tuned
 CAUTION = CautionParams(rate_threshold=7.0, tilt_threshold=0.6, slip_threshold=0.08)
 
-# Self-righting (robots/quadruped/recovery.py) [EST]: settle 1 s, roll, fold, stand 1.5 s, up
-# to 4 tries; the real robot's get-up takes a few seconds too.
-RECOVERY = RecoveryParams()
+# Self-righting (robots/quadruped/recovery.py) [EST]: settle 1.5 s (the legs go to the standing
+# pose), roll, fold, stand 1.5 s, up to 4 tries; the real robot's get-up takes a few seconds too.
+# The side roll's two phases [EST] searched: 120 random trials from ANYmal lying still on its
+# left side; this one also rolled it from its right side and from its back edge (130°) both
+# ways (docs/design.md §4.5). Spot's swing-back move rolled ANYmal onto its back.
+RECOVERY = RecoveryParams(
+    side_phases=(((-0.93, -1.94, 1.89), (0.14, -2.12, 2.67)),
+                 ((-0.69, 0.06, 0.40), (0.43, -1.39, 0.38))),
+    roll_s=3.0,
+    settle_s=1.5,
+)
