@@ -47,3 +47,22 @@ def scans_along(
         o = np.array([x, y, world.ground_height(x, y) + SENSOR_HEIGHT])
         scans.append(lidar.scan(o, yaw_rotation(yaw), rng, time=0.5 * i))
     return scans
+
+
+def physics_spec(terrain: str = "flat", seed: int = 0) -> tuple[object, World]:
+    """A fresh ``MjSpec`` with the mission scene's contact options (docs/design.md §4.1:
+    2 ms implicitfast, elliptic cones, impratio 10) and a terrain, for the physics tests of
+    one robot; (spec, world)."""
+    import mujoco
+
+    from worlds.generators import make_terrain
+    from worlds.mujoco_terrain import add_terrain
+
+    world = make_terrain(terrain, seed)
+    spec = mujoco.MjSpec()
+    spec.option.timestep = 0.002
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = 10
+    add_terrain(spec, world)
+    return spec, world

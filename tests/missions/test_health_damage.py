@@ -16,8 +16,7 @@ from missions.robot_sim import health_estimator
 from missions.runner import Mission, RunOptions
 from missions.scenario import FaultSpec, load_scenario
 from sim.faults import weaken_actuators
-from worlds.generators import make_terrain
-from worlds.mujoco_terrain import add_terrain
+from tests.scenes import physics_spec
 
 DAMAGE_S = 30.0  # Spot walks by then: standing still is not scored
 END_S = DAMAGE_S + 31.0
@@ -87,13 +86,7 @@ HUSKY_DAMAGE_S = 5.0
 
 def _husky_health(damage: bool, seconds: float = HUSKY_DAMAGE_S + 30.0) -> list[tuple[float, float]]:
     """(t, health) every 0.1 s of a Husky on flat ground driving 3 s, turning in place 3 s."""
-    world = make_terrain("flat", 0)
-    spec = mujoco.MjSpec()
-    spec.option.timestep = 0.002
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
-    spec.option.impratio = 10
-    add_terrain(spec, world)
+    spec, world = physics_spec("flat")
     z = world.ground_height(0.0, 0.0) + husky.CAPABILITIES.stand_height + 0.03
     spec.attach(husky.build_spec().copy(), prefix="husky/",
                 frame=spec.worldbody.add_frame(pos=[0.0, 0.0, z]))

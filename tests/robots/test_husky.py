@@ -13,23 +13,14 @@ from robots.base import Capabilities
 from robots.husky import constants as C
 from robots.husky.skid_steer import HuskyController, SkidSteerController
 from robots.ur10 import constants as UR10
-from worlds.generators import make_terrain
-from worlds.mujoco_terrain import add_terrain
+from tests.scenes import physics_spec
 from worlds.valves import MANIPULATION_BIT
 
 CONTROL_EVERY = 5  # physics steps per control tick: 100 Hz at 2 ms
 
 
 def _world_spec(terrain: str = "flat") -> tuple[mujoco.MjSpec, object]:
-    world = make_terrain(terrain, 0)
-    spec = mujoco.MjSpec()
-    # The scene's options (docs/design.md §4.1).
-    spec.option.timestep = 0.002
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
-    spec.option.impratio = 10
-    add_terrain(spec, world)
-    return spec, world
+    return physics_spec(terrain)
 
 
 def _attach(

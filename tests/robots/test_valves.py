@@ -15,8 +15,7 @@ import numpy as np
 import pytest
 
 import robots.husky as husky
-from worlds.generators import make_terrain
-from worlds.mujoco_terrain import add_terrain
+from tests.scenes import physics_spec
 from worlds.valves import (
     BUTTON_FORCE,
     PRESS_FRACTION,
@@ -40,13 +39,7 @@ def panel_scene(kind: str, make_controller: Callable, build_spec: Callable, stan
         (model, data, controller, fixtures, run) where ``run(seconds, until=None)`` steps
         the controller at 100 Hz until the time is up or ``until()`` is true.
     """
-    world = make_terrain("flat", 0)
-    spec = mujoco.MjSpec()
-    spec.option.timestep = 0.002
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
-    spec.option.impratio = 10
-    add_terrain(spec, world)
+    spec, world = physics_spec("flat")
     frame = spec.worldbody.add_frame(pos=[0, 0, world.ground_height(0, 0) + stand_height + 0.03])
     spec.attach(build_spec(), prefix=f"{kind}/", frame=frame)
     panel = Panel("p1", valves=(valve,), buttons=(Button("b1", u=-0.25),))
