@@ -425,7 +425,8 @@ class MoverAvoidance:
                  ) -> tuple[float, float, np.ndarray | None]:
         """(vx, wz, position of the robot holding this one back, or None)."""
         if self.tracks is not None:
-            return self._tracked(obs, vx, wz)
+            vx, _vy, wz, held = self.avoid(obs, vx, 0.0, wz)
+            return vx, wz, held
         m = self.movers
         if m is None or len(m) == 0 or vx <= 0:
             return vx, wz, None
@@ -445,11 +446,24 @@ class MoverAvoidance:
         wz = max(-self.top_yaw_rate, wz - 0.5)  # keep right
         return vx, wz, (m[k] if vx < 0.1 else None)
 
-    def _tracked(self, obs: Observation, vx: float, wz: float
-                 ) -> tuple[float, float, np.ndarray | None]:
-        """Avoidance on tracked robots: the fastest forward speed (of
-        ``TRACK_SPEED_STEPS``) whose next ``TRACK_HORIZON_S`` keep every tracked robot
-        ``TRACK_CLEAR_M`` away, or at least no nearer than it is now.
+    def avoid(self, obs: Observation, vx: float, vy: float, wz: float
+              ) -> tuple[float, float, float, np.ndarray | None]:
+        """(vx, vy, wz, the robot holding this one back or None) for any planar motion:
+        on tracked robots, forward, sideways and backwards alike; on lidar returns only
+        forward motion is checked (:meth:`__call__`)."""
+        if self.tracks is None:
+            vx, wz, held = self(obs, vx, wz)
+            return vx, vy, wz, held
+        return self._tracked(obs, vx, vy, wz)
+
+    def _tracked(self, obs: Observation, vx: float, vy: float, wz: float
+                 ) -> tuple[float, float, float, np.ndarray | None]:
+        """Avoidance on tracked robots: the fastest planar velocity (of
+        ``TRACK_SPEED_STEPS`` times the one asked for) whose next ``TRACK_HORIZON_S``
+        keep every tracked robot ``TRACK_CLEAR_M`` away, or at least no nearer than it is
+        now. Sidesteps and backing out are checked too: ENRICH seed 3 at 541–546 s, Spot
+        stepping sideways and backing out of a stuck spot walked over the parked Husky
+        (0.13 m between their centres) and fell for good.
 
         Both robots' motion is looked ahead (the other's velocity as tracked), so a robot
         closing at speed is met early and a crossing one is let by; lidar returns at 1 Hz
@@ -459,20 +473,23 @@ class MoverAvoidance:
         behind), the one that passes farthest is taken.
         """
         tr = self.tracks
-        if tr is None or len(tr) == 0 or vx <= 0:
-            return vx, wz, None
+        forward = vx > 0
+        if tr is None or len(tr) == 0 or (not forward and vx == 0 and vy == 0):
+            return vx, vy, wz, None
         rel = tr[:, :2] - np.array([obs.x, obs.y])
         d_now = np.hypot(rel[:, 0], rel[:, 1])
+        speed = math.hypot(vx, vy)
         # Only robots that could come within reach in the horizon matter.
-        near = d_now - TRACK_HORIZON_S * (vx + np.hypot(tr[:, 2], tr[:, 3])) < TRACK_CLEAR_M
+        near = d_now - TRACK_HORIZON_S * (speed + np.hypot(tr[:, 2], tr[:, 3])) < TRACK_CLEAR_M
         if not near.any():
-            return vx, wz, None
+            return vx, vy, wz, None
         tr, rel, d_now = tr[near], rel[near], d_now[near]
         clear = TRACK_DETOUR_CLEAR_M if obs.now < self.detour_until else TRACK_CLEAR_M
-        heading = np.array([math.cos(obs.yaw), math.sin(obs.yaw)])
+        c, sn = math.cos(obs.yaw), math.sin(obs.yaw)
+        motion = np.array([vx * c - vy * sn, vx * sn + vy * c])  # asked velocity, world frame
         chosen, blocker, best_margin = TRACK_SPEED_STEPS[-1], None, -math.inf
         for f in TRACK_SPEED_STEPS:
-            w = f * vx * heading - tr[:, 2:]  # own motion relative to each other robot
+            w = f * motion - tr[:, 2:]  # own motion relative to each other robot
             ww = np.einsum("ij,ij->i", w, w)
             t_c = np.clip(np.einsum("ij,ij->i", rel, w) / np.maximum(ww, 1e-9), 0.0, TRACK_HORIZON_S)
             miss = np.hypot(*(rel - w * t_c[:, None]).T)
@@ -485,17 +502,17 @@ class MoverAvoidance:
             margin = float((miss - np.minimum(clear, d_now)).min())
             if margin > best_margin + 1e-6:  # ties: the faster one
                 chosen, best_margin = f, margin
-        v = chosen * vx
-        if blocker is None:
-            return v, wz, None
+        v, v_side = chosen * vx, chosen * vy
+        if blocker is None or not forward:
+            return v, v_side, wz, None  # backing or stepping aside: slowed, never held
         if v < 0.1:
             # Stopped: no steering (a turn away makes the follower turn back in place, and
             # the hold behind the other robot, which brings the detour, never lasts).
-            return v, wz, tr[blocker, :2]
+            return v, v_side, wz, tr[blocker, :2]
         bearing = wrap_angle(math.atan2(rel[blocker, 1], rel[blocker, 0]) - obs.yaw)
         if abs(bearing) < math.radians(55):
             wz = max(-self.top_yaw_rate, wz - 0.5)  # keep right, as on the lidar returns
-        return v, wz, None
+        return v, v_side, wz, None
 
     def held(self, now: float, held_by: np.ndarray | None) -> bool:
         """Track being held back; True when it has lasted ``MOVER_DETOUR_AFTER_S``."""
@@ -653,7 +670,7 @@ class Navigator:
         now = obs.now
         xy = np.array([obs.x, obs.y])
         if self.escape.active(now):
-            return self.escape.command(), NavStatus.ESCAPING
+            return self._escape_command(obs), NavStatus.ESCAPING
         if self.progress.stuck(now, xy):
             # Back out, keep the spot out of paths for a while, and let the caller give up.
             self.escape.start(now, xy)
@@ -661,7 +678,7 @@ class Navigator:
             self.stuck_events += 1
             self.on_event(now, "stuck", f"{self.name} made no headway for {STUCK_AFTER_S:.0f} s at "
                           f"({xy[0]:.1f}, {xy[1]:.1f}): backs out, avoids the spot")
-            return self.escape.command(), NavStatus.STUCK
+            return self._escape_command(obs), NavStatus.STUCK
         if self.goal_check.reached(obs, goal, tol):
             self.reset()
             return Command(), NavStatus.ARRIVED
@@ -689,13 +706,19 @@ class Navigator:
             return Command(), NavStatus.ARRIVED
         vx, wz = self.fan(obs, xy, goal, c.vx, c.wz)
         vx, vy, wz = self.turn_clearance(obs, xy, vx, c.vy, wz, self._mover_points(xy))
-        vx, wz, held_by = self.movers(obs, vx, wz)
+        vx, vy, wz, held_by = self.movers.avoid(obs, vx, vy, wz)
         if self.movers.held(now, held_by):
             self._detour(now, xy, goal, held_by)
         vx = self.lateral_cap(vx, wz)
         if len(self.slow_zones):
             vx = self._slow_zone_cap(obs, xy, vx)
         return Command(vx, vy, wz), NavStatus.MOVING
+
+    def _escape_command(self, obs: Observation) -> Command:
+        """Backing out, but not into a tracked robot behind."""
+        c = self.escape.command()
+        vx, vy, wz, _held = self.movers.avoid(obs, c.vx, c.vy, c.wz)
+        return Command(vx, vy, wz)
 
     def _mover_points(self, xy: np.ndarray) -> np.ndarray | None:
         """Other robots as points for the turn guard: the lidar's returns and, tracked, each

@@ -108,3 +108,22 @@ def test_a_robot_standing_at_a_goal_stops_the_other_short_of_it() -> None:
     arrived, closest = _meet(starts, goals, [1.0, 1.0], tracked=True, seconds=20.0)
     assert not arrived[0]
     assert closest >= TRACK_CLEAR_M - 0.25
+
+
+def test_backing_out_and_stepping_aside_stop_short_of_a_tracked_robot() -> None:
+    # ENRICH seed 3 at 541-546 s: Spot, backing out of a stuck spot and stepping aside,
+    # walked over the parked Husky and fell. Robot at the origin heading +x.
+    from autonomy.navigator import MoverAvoidance
+
+    m = MoverAvoidance(top_yaw_rate=1.0)
+    obs = Observation(0.0, 0.0, 0.0, 0.0)
+    m.tracks = np.array([[-1.0, 0.0, 0.0, 0.0]])  # parked behind
+    vx, vy, _wz, held = m.avoid(obs, -0.3, 0.0, 0.0)
+    assert vx == 0.0 and held is None  # no backing into it, and backing never holds
+    assert m.avoid(obs, 0.5, 0.0, 0.0)[0] == 0.5  # forward, away from it: untouched
+    m.tracks = np.array([[0.0, 1.0, 0.0, 0.0]])  # standing on the left
+    assert m.avoid(obs, 0.0, 0.3, 0.0)[1] == 0.0  # no sidestep into it
+    assert m.avoid(obs, 0.0, -0.3, 0.0)[1] == -0.3  # away from it: untouched
+    # Without a tracker (lidar returns only) backing is not checked, as before.
+    m.tracks = None
+    assert m.avoid(obs, -0.3, 0.0, 0.0)[0] == -0.3
