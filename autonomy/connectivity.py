@@ -27,6 +27,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
+from autonomy.mapping import points_in_boxes
+
 OUTBOX_CHANNEL = "outbox"
 ACK_CHANNEL = "ack"
 #: Mission control → a robot: an operator's velocity goal (assisted teleoperation), JSON
@@ -148,9 +150,7 @@ class ConnectivityMap:
         """
         pts = self.good_points(threshold, interior_m)
         if keep_clear is not None and len(keep_clear) and len(pts):
-            b = np.asarray(keep_clear, float).reshape(-1, 4)
-            inside = ((pts[:, None, 0] >= b[None, :, 0]) & (pts[:, None, 0] <= b[None, :, 2])
-                      & (pts[:, None, 1] >= b[None, :, 1]) & (pts[:, None, 1] <= b[None, :, 3])).any(axis=1)
+            inside = points_in_boxes(pts, keep_clear).any(axis=1)
             if (~inside).any():
                 pts = pts[~inside]
         if avoid and len(pts):

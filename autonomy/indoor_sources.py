@@ -75,7 +75,7 @@ class ReturnToCommSource(TaskSource):
         # the places where the robot sees another robot standing.
         taken = [(t.x, t.y) for t in ctx.tasks() if t.kind == "return_to_comm"
                  and t.stage == Stage.LIVE and t.params.get("robot") != ctx.robot_id]
-        zones = np.asarray(getattr(ctx.config, "slow_zones", ()), float).reshape(-1, 5)[:, :4]
+        zones = np.asarray(ctx.config.slow_zones, float).reshape(-1, 5)[:, :4]
         keep_clear = zones + np.array([-1.0, -1.0, 1.0, 1.0]) * DOORWAY_CLEAR_M
         goal = comms.map.nearest_good(x, y, comms.config.good_quality, ctx.path_distances,
                                       interior_m=comms.config.interior_m,

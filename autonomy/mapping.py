@@ -111,6 +111,16 @@ def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     return inside
 
 
+def points_in_boxes(points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """Which of the axis-aligned boxes (K, 4+) of (xmin, ymin, xmax, ymax, ...) hold each
+    point (N, 2), edges included; (N, K) bool."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    b = np.asarray(boxes, dtype=np.float64)
+    b = b.reshape(-1, b.shape[-1]) if b.size else np.zeros((0, 4))
+    return ((b[None, :, 0] <= p[:, None, 0]) & (p[:, None, 0] <= b[None, :, 2])
+            & (b[None, :, 1] <= p[:, None, 1]) & (p[:, None, 1] <= b[None, :, 3]))
+
+
 @dataclass(frozen=True)
 class MapConfig:
     """Mapping and traversability parameters (per robot kind).

@@ -29,7 +29,7 @@ from collections.abc import Callable
 import numpy as np
 
 from autonomy.follower import FollowerConfig, PathFollower, wrap_angle
-from autonomy.mapping import GridMap
+from autonomy.mapping import GridMap, points_in_boxes
 from autonomy.mapshare import MapShare
 from autonomy.messages import Command, Observation
 from autonomy.pathplan import GridPathCost, PlanConfig
@@ -407,7 +407,8 @@ class MoverAvoidance:
     robots that each wait for the other to pass (one working at a rock in the other's way,
     or both heading through one gap) would otherwise wait for ever, since the path runs
     through the other. On a detour only a hard stop remains, so the two do not hold each
-    other again.
+    other again. With a tracker (``tracks``) the tracked robots decide instead
+    (:meth:`_tracked`); :meth:`avoid` is the one entry point.
     """
 
     def __init__(self, top_yaw_rate: float) -> None:
@@ -421,12 +422,19 @@ class MoverAvoidance:
         #: Detours planned round other robots (for logs and tests).
         self.detours = 0
 
-    def __call__(self, obs: Observation, vx: float, wz: float
-                 ) -> tuple[float, float, np.ndarray | None]:
-        """(vx, wz, position of the robot holding this one back, or None)."""
-        if self.tracks is not None:
-            vx, _vy, wz, held = self.avoid(obs, vx, 0.0, wz)
-            return vx, wz, held
+    def avoid(self, obs: Observation, vx: float, vy: float, wz: float
+              ) -> tuple[float, float, float, np.ndarray | None]:
+        """(vx, vy, wz, the robot holding this one back or None) for any planar motion:
+        on tracked robots, forward, sideways and backwards alike; on lidar returns only
+        forward motion is checked."""
+        if self.tracks is None:
+            vx, wz, held = self._on_returns(obs, vx, wz)
+            return vx, vy, wz, held
+        return self._tracked(obs, vx, vy, wz)
+
+    def _on_returns(self, obs: Observation, vx: float, wz: float
+                    ) -> tuple[float, float, np.ndarray | None]:
+        """Avoidance on lidar returns: (vx, wz, the return holding this robot back or None)."""
         m = self.movers
         if m is None or len(m) == 0 or vx <= 0:
             return vx, wz, None
@@ -446,16 +454,6 @@ class MoverAvoidance:
         wz = max(-self.top_yaw_rate, wz - 0.5)  # keep right
         return vx, wz, (m[k] if vx < 0.1 else None)
 
-    def avoid(self, obs: Observation, vx: float, vy: float, wz: float
-              ) -> tuple[float, float, float, np.ndarray | None]:
-        """(vx, vy, wz, the robot holding this one back or None) for any planar motion:
-        on tracked robots, forward, sideways and backwards alike; on lidar returns only
-        forward motion is checked (:meth:`__call__`)."""
-        if self.tracks is None:
-            vx, wz, held = self(obs, vx, wz)
-            return vx, vy, wz, held
-        return self._tracked(obs, vx, vy, wz)
-
     def _tracked(self, obs: Observation, vx: float, vy: float, wz: float
                  ) -> tuple[float, float, float, np.ndarray | None]:
         """Avoidance on tracked robots: the fastest planar velocity (of
@@ -474,7 +472,7 @@ class MoverAvoidance:
         """
         tr = self.tracks
         forward = vx > 0
-        if tr is None or len(tr) == 0 or (not forward and vx == 0 and vy == 0):
+        if tr is None or len(tr) == 0 or (vx == 0 and vy == 0):
             return vx, vy, wz, None
         rel = tr[:, :2] - np.array([obs.x, obs.y])
         d_now = np.hypot(rel[:, 0], rel[:, 1])
@@ -735,8 +733,7 @@ class Navigator:
         """``vx`` capped by the slow zones the robot is in or about to enter."""
         z = self.slow_zones
         ahead = xy + 0.5 * np.array([math.cos(obs.yaw), math.sin(obs.yaw)])
-        for p in (xy, ahead):
-            inside = (z[:, 0] <= p[0]) & (p[0] <= z[:, 2]) & (z[:, 1] <= p[1]) & (p[1] <= z[:, 3])
+        for inside in points_in_boxes(np.vstack([xy, ahead]), z):
             if inside.any():
                 vx = min(vx, float(z[inside, 4].min()))
         return vx

@@ -483,11 +483,14 @@ class Mission:
     def _plan_all(self, t: float) -> None:
         if self.coordinator is not None:
             self._oracle_update()
-        for r in self.robots:
+        # The physics does not step inside this loop: every robot's state, read once, is what
+        # each other robot's tracker sees this tick.
+        states = [o.sim.state() for o in self.robots]
+        for i, r in enumerate(self.robots):
             if not r.alive:
                 self.effort.stop(t, r.name, r.sim.distance)
                 continue
-            r.sim.track([o.sim.state() for o in self.robots if o is not r])
+            r.sim.track(states[:i] + states[i + 1:])
             obs = self._obs[r.name] = r.sim.observation(t, scans=False)
             cmd = r.agent.decide(obs)
             r.sim.apply(cmd)

@@ -241,6 +241,16 @@ def _span(model: mujoco.MjModel, ids: list[int]) -> slice | np.ndarray:
     return a
 
 
+
+def _cross_rises(height_fn: HeightFn, cx: list[float], cy: list[float], d: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """The ground's rise across ``2·d`` along x and along y at each centre (cx, cy): the
+    terrain probed ``d`` to each side (+x, −x, +y, −y); (rise_x, rise_y), each (N,)."""
+    x = np.asarray(cx, float)[:, None] + np.array([d, -d, 0.0, 0.0])
+    y = np.asarray(cy, float)[:, None] + np.array([0.0, 0.0, d, -d])
+    h = np.asarray(height_fn(x.ravel(), y.ravel()), float).reshape(-1, 4)
+    return h[:, 0] - h[:, 1], h[:, 2] - h[:, 3]
+
 class TrotController:
     """Velocity-goal trot for one quadruped (implements ``LocomotionController``).
 
@@ -513,9 +523,8 @@ class TrotController:
         if t - self._incl_t >= 0.1 or t < self._incl_t:
             raw = self._field.height_fn if self._field is not None else fn
             d = self.params.steep_probe
-            h = np.asarray(raw(np.array([px + d, px - d, px, px]),
-                               np.array([py, py, py + d, py - d])), float)
-            self._incl = math.degrees(math.atan(math.hypot(h[0] - h[1], h[2] - h[3]) / (2 * d)))
+            hx, hy = _cross_rises(raw, [px], [py], d)
+            self._incl = math.degrees(math.atan(math.hypot(float(hx[0]), float(hy[0])) / (2 * d)))
             self._incl_t = t
         return self._incl
 
@@ -527,13 +536,9 @@ class TrotController:
         self._edge_t = t
         raw = self._field.height_fn if self._field is not None else self.height_fn
         d = 0.5 * self.params.steep_probe
-        xs, ys = [], []
-        for a in self.params.edge_ahead:
-            cx, cy = px + a * dx, py + a * dy
-            xs += [cx + d, cx - d, cx, cx]
-            ys += [cy, cy, cy + d, cy - d]
-        h = np.asarray(raw(np.array(xs), np.array(ys)), float).reshape(-1, 4)
-        g = np.hypot(h[:, 0] - h[:, 1], h[:, 2] - h[:, 3]) / (2 * d)
+        hx, hy = _cross_rises(raw, [px + a * dx for a in self.params.edge_ahead],
+                              [py + a * dy for a in self.params.edge_ahead], d)
+        g = np.hypot(hx, hy) / (2 * d)
         edge = bool(np.degrees(np.arctan(g.max())) > self.params.edge_max_deg)
         if edge and not self._edge:
             self.edge_stops += 1

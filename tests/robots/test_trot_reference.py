@@ -153,3 +153,29 @@ def test_foothold_near_equals_its_reference() -> None:
         assert got.dtype == ref.dtype and got.tolist() == ref.tolist()
         hits += len(ref) > 0
     assert 100 < hits < 2900  # both branches taken
+
+
+def test_the_edge_guard_sees_a_slip_face_ahead_and_not_a_gentle_slope() -> None:
+    # Desert seed 1: ANYmal trotted over a dune crest onto a 41° slip face and fell. The
+    # guard probes the terrain ``edge_ahead`` m along the walking direction.
+    import math
+    from types import SimpleNamespace
+
+    from robots.quadruped.trot import TrotController, TrotParams, _cross_rises
+
+    def dune(x, y):  # flat to x = 1.2, then a 41° face
+        x = np.asarray(x, float)
+        return np.where(x > 1.2, (x - 1.2) * math.tan(math.radians(41.0)), 0.0) + 0.0 * y
+
+    hx, hy = _cross_rises(dune, [2.0], [0.0], 0.25)
+    assert math.degrees(math.atan(hx[0] / 0.5)) == pytest.approx(41.0)
+    assert hy[0] == 0.0
+    params = TrotParams(edge_max_deg=28.0)
+    ctl = SimpleNamespace(_edge_t=-math.inf, _edge=False, _field=None, height_fn=dune,
+                          params=params, edge_stops=0)
+    steep = TrotController._steep_ahead
+    assert steep(ctl, 0.0, 0.6, 0.0, 1.0, 0.0)  # heading +x, the face 0.6 m ahead
+    assert ctl.edge_stops == 1
+    assert not steep(ctl, 0.2, 0.6, 0.0, -1.0, 0.0)  # turned away: flat ahead
+    ctl.height_fn = lambda x, y: 0.3 * np.asarray(x, float)  # a 17° slope everywhere
+    assert not steep(ctl, 0.4, 0.0, 0.0, 1.0, 0.0)
