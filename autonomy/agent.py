@@ -596,7 +596,7 @@ class RobotAgent:
             self.navigator.use_follower(precise=behaviour.precise_stop)
             self._event(obs.now, "start", f"{self.id} starts {task.kind} {task.id}")
         if self._exec is None:
-            return self._stowing(Command())
+            return self._stowing(self.navigator.clear_doorway(obs))
         if obs.results and self._exec.task.kind == "rock_analysis":
             self.closeups += [Closeup(obs.now, self._exec.task.id, r.data) for r in obs.results.values()
                               if isinstance(r, ImageResult) and r.data]

@@ -19,6 +19,7 @@ import math
 
 import numpy as np
 
+from autonomy.navigator import DOORWAY_CLEAR_M
 from autonomy.radiation_map import RadiationConfig
 from autonomy.task_sources import TaskSource, TaskSourceContext, register_task_source
 from autonomy.tasks import Stage
@@ -34,10 +35,6 @@ SURVEY_CLEAR_M = 0.6
 #: point 0.75 m from the parked Husky and ANYmal).
 STANDING_ROBOT_M = 1.3
 STANDING_MPS = 0.3
-#: Comm points keep this clear of the doorways' and ramps' slow zones (m): a robot parked in
-#: a doorway blocks every robot behind it (there, the Husky and ANYmal stood in the entry
-#: doorway).
-DOORWAY_CLEAR_M = 1.0
 #: New survey tasks per cycle, at most.
 SURVEY_MAX_NEW = 8
 

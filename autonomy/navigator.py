@@ -50,6 +50,13 @@ ESCAPE_SPEED = 0.3
 #: The trap's spot stays out of the robot's paths: radius (m) and for how long (s).
 TRAP_RADIUS_M = 1.0
 TRAP_HOLD_S = 300.0
+#: Comm points and idle robots keep this clear of the doorways' and ramps' slow zones (m):
+#: a robot standing in a doorway blocks every robot behind it (ENRICH seed 1's drain: the
+#: Husky and ANYmal stood in the entry doorway, where their link came back and their
+#: messages left).
+DOORWAY_CLEAR_M = 1.0
+#: An idle robot that could not get out of a doorway tries again after this long (s).
+DOORWAY_RETRY_S = 30.0
 #: Ground cost reported with an obstacle within half a metre of the body: the follower
 #: then trots at 1 / this of its top speed past it.
 OBSTACLE_NEAR_COST = 2.0
@@ -142,6 +149,23 @@ def obstacle_at(gmap: GridMap, xy: np.ndarray) -> np.ndarray:
     of building the whole-grid ``obstacle`` mask for a handful of probes.
     """
     return np.isposinf(gmap.sample(gmap.cost, xy))
+
+
+#: Probes of a step's way (m from the centre, rad off its direction): the body's edge and a
+#: stride beyond it, ahead and to either side of the way.
+STEP_PROBE_RADII = np.repeat([0.45, 0.65], 3)
+STEP_PROBE_SPREAD = np.radians(np.tile([-30.0, 0.0, 30.0], 2))
+
+
+def way_clear(gmap: GridMap, xy: np.ndarray, heading: float) -> bool:
+    """Whether a step from ``xy`` toward world bearing ``heading`` (rad) keeps off the
+    obstacles of ``gmap``: the turn guard's sidestep and the stuck robot's backing out are
+    not path-planned, and ENRICH seed 4 at 411-416 s ANYmal sidestepped and backed away
+    from a passing Husky for 5 s, 1.5 m, into the corridor wall, and fell.
+    """
+    ang = heading + STEP_PROBE_SPREAD
+    pts = xy + np.column_stack([np.cos(ang), np.sin(ang)]) * STEP_PROBE_RADII[:, None]
+    return not obstacle_at(gmap, pts).any()
 
 
 # ---------------------------------------------------------------------- the parts
@@ -395,7 +419,24 @@ class TurnClearance:
         bx, by = (c * away[0] + s * away[1]) / n, (-s * away[0] + c * away[1]) / n
         keep_wz = 0.0 if len(near) and self.hold_turn_near_movers else self.KEEP_WZ
         keep = float(np.clip(wz, -keep_wz, keep_wz))
+        if not way_clear(self.map, xy, math.atan2(away[1], away[0])):
+            # Away from one thing is into another (a robot on one side, a wall on the
+            # other): stand, turning no faster than kept; the stuck check decides.
+            return 0.0, 0.0, keep
         return self.STEP_SPEED * bx, self.STEP_SPEED * by, keep
+
+
+def _closest_approach(rel: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Closest distance to each other robot over the next ``TRACK_HORIZON_S``.
+
+    Args:
+        rel: (N, 2) the other robots' positions relative to this one, m.
+        w: (N, 2) this robot's velocity relative to each of them (or one (2,) for all), m/s.
+    """
+    w = np.broadcast_to(w, rel.shape)
+    ww = np.einsum("ij,ij->i", w, w)
+    t_c = np.clip(np.einsum("ij,ij->i", rel, w) / np.maximum(ww, 1e-9), 0.0, TRACK_HORIZON_S)
+    return np.hypot(*(rel - w * t_c[:, None]).T)
 
 
 class MoverAvoidance:
@@ -487,11 +528,14 @@ class MoverAvoidance:
         motion = np.array([vx * c - vy * sn, vx * sn + vy * c])  # asked velocity, world frame
         chosen, blocker, best_margin = TRACK_SPEED_STEPS[-1], None, -math.inf
         for f in TRACK_SPEED_STEPS:
-            w = f * motion - tr[:, 2:]  # own motion relative to each other robot
-            ww = np.einsum("ij,ij->i", w, w)
-            t_c = np.clip(np.einsum("ij,ij->i", rel, w) / np.maximum(ww, 1e-9), 0.0, TRACK_HORIZON_S)
-            miss = np.hypot(*(rel - w * t_c[:, None]).T)
-            ok = (miss >= clear) | (miss >= d_now - 1e-3)
+            miss = _closest_approach(rel, f * motion - tr[:, 2:])
+            # Nearer than the clearance, a move may only keep the distance if it also
+            # would were the other robot to stop: a robot being pushed moves with the
+            # pusher, so by its tracked velocity the push keeps the distance. ENRICH
+            # seed 3 at 558 s: the Husky drove on at 0.5 m/s into Spot 0.6 m off, whose
+            # tracked velocity was its own push, and pressed it into the corridor wall.
+            ok = (miss >= clear) | ((miss >= d_now - 1e-3)
+                                    & (_closest_approach(rel, f * motion) >= d_now - 1e-3))
             if ok.all():
                 chosen = f
                 break
@@ -584,6 +628,7 @@ class Navigator:
     def __init__(self, name: str, own: GridMap, share: MapShare, path_cost: ThrottledGridPathCost,
                  top_speed: float, top_yaw_rate: float, on_event: EventSink | None = None) -> None:
         self.name = name
+        self.own = own
         self.share = share
         self.path_cost = path_cost
         self.top_yaw_rate = top_yaw_rate
@@ -612,6 +657,8 @@ class Navigator:
         #: (xmin, ymin, xmax, ymax, speed) rows: within one, or 0.5 m ahead inside one,
         #: the forward speed is capped (door sills, cable ramps; set by the agent).
         self.slow_zones = np.zeros((0, 5))
+        self._doorway_goal: tuple[float, float] | None = None
+        self._doorway_retry = -math.inf
         self._path_goal: tuple[float, float] | None = None
         self._path_t = -math.inf
         #: Times the robot found itself stuck and backed out (for logs and tests).
@@ -712,9 +759,50 @@ class Navigator:
             vx = self._slow_zone_cap(obs, xy, vx)
         return Command(vx, vy, wz), NavStatus.MOVING
 
+    def doorway_boxes(self) -> np.ndarray:
+        """The slow zones grown by ``DOORWAY_CLEAR_M``, rows (xmin, ymin, xmax, ymax)."""
+        return self.slow_zones[:, :4] + np.array([-1.0, -1.0, 1.0, 1.0]) * DOORWAY_CLEAR_M
+
+    def clear_doorway(self, obs: Observation) -> Command:
+        """What an idle robot does: nothing, unless it stands within ``DOORWAY_CLEAR_M`` of
+        a doorway's (or ramp's) slow zone; then it walks out of it, across the zone's
+        narrow axis to the side it stands on. A robot whose messages left as its link came
+        back in a doorway stood there, and the next robot's way to mission control's
+        coverage ended stuck behind it (ENRICH seed 1's drain, 23 messages left queued).
+        """
+        if not len(self.slow_zones) or obs.now < self._doorway_retry:
+            return Command()
+        boxes = self.doorway_boxes()
+        xy = np.array([obs.x, obs.y])
+        inside = points_in_boxes(xy[None, :], boxes)[0]
+        if not inside.any():
+            if self._doorway_goal is not None:
+                self._doorway_goal = None
+                self.reset()
+            return Command()
+        if self._doorway_goal is None:
+            b = boxes[int(np.flatnonzero(inside)[0])]
+            cx, cy = (b[0] + b[2]) / 2, (b[1] + b[3]) / 2
+            if b[2] - b[0] < b[3] - b[1]:  # a doorway in a wall along y: out along x
+                side = 1.0 if obs.x >= cx else -1.0
+                goal = (cx + side * ((b[2] - b[0]) / 2 + 0.3), obs.y)
+            else:
+                side = 1.0 if obs.y >= cy else -1.0
+                goal = (obs.x, cy + side * ((b[3] - b[1]) / 2 + 0.3))
+            self._doorway_goal = (float(goal[0]), float(goal[1]))
+            self.use_follower(precise=True)
+        cmd, status = self.navigate(obs, self._doorway_goal, 0.3)
+        if status in (NavStatus.BLOCKED, NavStatus.STUCK, NavStatus.ARRIVED):
+            # Arrived (a box's corner), or no way out now: stand, and look again later.
+            self._doorway_goal = None
+            self._doorway_retry = obs.now + (0.0 if status == NavStatus.ARRIVED else DOORWAY_RETRY_S)
+        return cmd
+
     def _escape_command(self, obs: Observation) -> Command:
-        """Backing out, but not into a tracked robot behind."""
+        """Backing out, but not into a tracked robot or an obstacle behind."""
         c = self.escape.command()
+        if not way_clear(self.own, np.array([obs.x, obs.y]), obs.yaw + math.pi):
+            return Command()
         vx, vy, wz, _held = self.movers.avoid(obs, c.vx, c.vy, c.wz)
         return Command(vx, vy, wz)
 

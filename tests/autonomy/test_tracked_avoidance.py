@@ -127,3 +127,34 @@ def test_backing_out_and_stepping_aside_stop_short_of_a_tracked_robot() -> None:
     # Without a tracker (lidar returns only) backing is not checked, as before.
     m.tracks = None
     assert m.avoid(obs, -0.3, 0.0, 0.0)[0] == -0.3
+
+
+def test_a_robot_being_pushed_is_not_pushed_on() -> None:
+    # ENRICH seed 3 at 558 s: the Husky drove on into Spot 0.6 m ahead, whose tracked
+    # velocity was the push itself (the same as the Husky's), and pressed it into a wall.
+    from autonomy.navigator import MoverAvoidance
+
+    m = MoverAvoidance(top_yaw_rate=1.0)
+    obs = Observation(0.0, 0.0, 0.0, 0.0)
+    m.tracks = np.array([[0.6, 0.0, 0.5, 0.0]])  # just ahead, moving on as fast as we ask
+    vx, _vy, _wz, held = m.avoid(obs, 0.5, 0.0, 0.0)
+    assert vx == 0.0 and held is not None  # stopped, and held by it (a detour follows)
+    # Farther than the clearance a leader moving on is followed at full speed.
+    m.tracks = np.array([[TRACK_CLEAR_M + 0.3, 0.0, 0.5, 0.0]])
+    assert m.avoid(obs, 0.5, 0.0, 0.0)[0] == 0.5
+    # Near, but moving off to the side of one that walks away: passing on is allowed.
+    m.tracks = np.array([[0.0, 0.8, 0.0, 0.5]])
+    assert m.avoid(obs, 0.5, 0.0, 0.0)[0] == 0.5
+
+
+def test_backing_out_stops_short_of_a_wall_behind() -> None:
+    # The escape's backing is not path-planned: it is checked on the robot's own map.
+    a = _agent("r0", (10.0, 10.0), 1.0)
+    nav = a.navigator
+    g = nav.own
+    xs = g.spec.origin[0] + (np.arange(g.spec.shape[1]) + 0.5) * g.spec.resolution
+    g.cost[:] = 1.0
+    obs = Observation(0.0, 10.0, 10.0, 0.0)  # facing +x
+    assert nav._escape_command(obs).vx < 0  # open ground behind: backs out
+    g.cost[:, xs < 9.5] = np.inf  # a wall 0.5 m behind
+    assert nav._escape_command(obs).vx == 0.0

@@ -69,3 +69,33 @@ def test_indoors_another_robot_in_the_sweep_stops_the_turn() -> None:
     assert wz == 0.0 and vy < -0.2  # no turn; a step to the right, away from it
     far = np.array([[0.0, 1.5]])
     assert tc(_obs(0.0), np.zeros(2), 0.0, 0.0, 0.8, far) == (0.0, 0.0, 0.8)
+
+
+def _map_with_wall_at_y(y: float) -> GridMap:
+    g = GridMap.from_bounds((-5.0, -5.0, 5.0, 5.0))
+    g.cost[:] = 1.0
+    ys = g.spec.origin[1] + (np.arange(g.spec.shape[0]) + 0.5) * g.spec.resolution
+    g.cost[ys < y, :] = np.inf  # everything south of y is wall
+    return g
+
+
+def test_a_step_away_from_a_robot_is_not_a_step_into_a_wall() -> None:
+    # ENRICH seed 4 at 411-416 s: ANYmal stepped away from a passing Husky for 1.5 m,
+    # into the corridor wall on its other side, and fell.
+    tc = TurnClearance(_map_with_wall_at_y(-0.6))  # wall 0.6 m on the right of +x
+    robot_left = np.array([[0.0, 0.5], [0.05, 0.55]])
+    vx, vy, wz = tc(_obs(0.0), np.zeros(2), 0.0, 0.0, 0.8, robot_left)
+    assert (vx, vy) == (0.0, 0.0) and abs(wz) <= TurnClearance.KEEP_WZ
+    # With the wall farther off than a step's probes the step away is taken.
+    tc = TurnClearance(_map_with_wall_at_y(-1.0))
+    vx, vy, _ = tc(_obs(0.0), np.zeros(2), 0.0, 0.0, 0.8, robot_left)
+    assert vy < -0.2
+
+
+def test_way_clear_probes_the_body_edge_and_a_stride_beyond() -> None:
+    from autonomy.navigator import way_clear
+
+    g = _map_with_wall_at_y(-0.6)
+    assert not way_clear(g, np.zeros(2), -math.pi / 2)  # toward the wall
+    assert way_clear(g, np.zeros(2), math.pi / 2)  # away from it
+    assert way_clear(g, np.zeros(2), 0.0)  # along it, 0.6 m off (the probes reach 0.33 m aside)
