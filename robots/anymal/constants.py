@@ -187,6 +187,10 @@ GAIT = TrotParams(
     # crest onto its slip face (2° to 41° within 0.8 m; friction 0.8 holds to 38.7°) and
     # fell at 61.9 s; the inclination around the base (steep_*) saw it only once on it.
     edge_max_deg=28.0,
+    # Footholds off step edges [EST] traced: steps_10cm (bench, 120 s) the RF foot came down
+    # on a step's edge at 74.6 s, was wedged in the heightfield at 20-28 kN for 5 s while
+    # the body pitched 30-45°, and when it tore free the body rolled over (80.1 s).
+    step_edge_margin=0.04,
 )
 
 # Cautious slowdown (robots/quadruped/caution.py, issue 13 item 6), off in GAIT (ESRIC keeps

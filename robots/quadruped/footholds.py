@@ -23,6 +23,15 @@ HeightFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 #: Directions tried (besides straight away from the rock) when a landing point must move.
 _DIRS = np.stack([np.cos(np.linspace(0, 2 * math.pi, 16, endpoint=False)),
                   np.sin(np.linspace(0, 2 * math.pi, 16, endpoint=False))])
+#: Where a foot's footprint is probed for a step edge (times its radius): the centre and two
+#: rings of 8 (a one-cell ramp between two levels fits no plane through both rings).
+_RING = np.concatenate([np.zeros((2, 1)), 0.5 * _DIRS[:, ::2], _DIRS[:, ::2]], axis=1)
+_NRING = _RING.shape[1]
+#: The probe's plane fit: residuals = _RING_RESID @ heights (heights minus their best plane).
+_RING_A = np.stack([np.ones(_NRING), _RING[0], _RING[1]], axis=1)
+_RING_RESID = np.eye(_NRING) - _RING_A @ np.linalg.pinv(_RING_A)
+#: Distances (times the probe radius) a landing point on a step edge is moved by, nearest first.
+_EDGE_SHIFTS = (0.6, 1.0, 1.4, 1.8, 2.2)
 
 
 class FootholdField:
@@ -131,6 +140,73 @@ class FootholdField:
                     best, best_d = q, dq
             if best is not None:
                 lxy[:, leg] = best
+        return lxy
+
+    def edge_residual(self, lxy: np.ndarray, radius: float) -> np.ndarray:
+        """How far the bare ground within ``radius`` of each point (2, K) departs from a
+        plane, m (K,): the largest residual of a plane fitted to the height at the point
+        and on two rings of 8 round it (``radius`` and half of it). A step edge reads about a third of the step's rise; a slope or a
+        gentle undulation reads ~0."""
+        x = lxy[0][:, None] + radius * _RING[0]
+        y = lxy[1][:, None] + radius * _RING[1]
+        h = np.asarray(self.height_fn(x.ravel(), y.ravel()), float).reshape(-1, _NRING)
+        return np.abs(h @ _RING_RESID.T).max(axis=1)
+
+    def off_edges(self, lxy: np.ndarray, foot_r: float, anchor: np.ndarray, max_shift: float,
+                  margin: float, max_residual: float, keep: np.ndarray | None = None
+                  ) -> np.ndarray:
+        """Landing points moved off step edges of the bare ground (and kept off rocks).
+
+        A foot sphere that comes down on a heightfield's step edge is wedged between the
+        edge cells' prisms and held there with kilonewtons (ANYmal on 10 cm steps:
+        trapped 5 s at 20-28 kN, then the body rolled over). A point whose footprint
+        (``foot_r + margin`` round it) is not flat to ``max_residual`` goes to the nearest
+        flat point among 16 directions at a few distances, within ``max_shift`` of
+        ``anchor``; if none is, it stays.
+
+        Args:
+            lxy: (2, 4) landing points (changed in place and returned).
+            foot_r: Foot radius, m.
+            anchor: (2, 4) the nominal feet under the hips (the leg's reach is measured
+                from here).
+            max_shift: Largest distance from ``anchor``, m.
+            margin: Clearance between the foot's edge and a step edge, m.
+            max_residual: Largest departure from a plane that counts as flat, m.
+            keep: (2, 4) where this swing's landing point was moved to before (NaN: not
+                moved). It stays there while it is within the candidates' reach of the new
+                point and of the hip: a landing point re-placed as the Raibert point drifts
+                otherwise flipped between the upper and the lower side of a step mid-swing,
+                and the foot was dragged into the step's face (ANYmal, 10 cm steps).
+
+        Returns:
+            ``lxy``; the legs moved (or kept) are those whose point differs from the input.
+        """
+        r = foot_r + margin
+        reach = _EDGE_SHIFTS[-1] * r
+        bad = self.edge_residual(lxy, r) > max_residual
+        if keep is not None:
+            for leg in np.flatnonzero(np.isfinite(keep[0])).tolist():
+                q, p, a = keep[:, leg], lxy[:, leg], anchor[:, leg]
+                if (math.hypot(q[0] - p[0], q[1] - p[1]) <= reach
+                        and math.hypot(q[0] - a[0], q[1] - a[1]) <= max_shift):
+                    lxy[:, leg] = q
+                    bad[leg] = False
+        for leg in np.flatnonzero(bad).tolist():
+            p = lxy[:, leg]
+            a = anchor[:, leg]
+            cands = [p[:, None] + _DIRS * (k * r) for k in _EDGE_SHIFTS]
+            cand = np.concatenate(cands, axis=1)
+            ok = np.hypot(cand[0] - a[0], cand[1] - a[1]) <= max_shift
+            cand = cand[:, ok]
+            if cand.shape[1] == 0:
+                continue
+            flat = self.edge_residual(cand, r) <= max_residual
+            for m in np.flatnonzero(flat).tolist():  # nearest first (the shifts ascend)
+                q = cand[:, m]
+                idx = self.near(q[:, None], foot_r + self.margin)
+                if len(idx) == 0 or not self._blocked(q, idx, foot_r):
+                    lxy[:, leg] = q
+                    break
         return lxy
 
     def height(self, lxy: np.ndarray, foot_r: float) -> np.ndarray:

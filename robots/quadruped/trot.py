@@ -72,6 +72,9 @@ GRAVITY_PERIOD_CAP = 2.0
 FOOTHOLD_EXTRA_REACH = 0.1
 SWING_CLEARANCE = 0.04
 MAX_SWING_LIFT = 0.3
+# A swing whose landing point was moved off a step edge keeps its Raibert point from this
+# fraction of the swing on (``TrotParams.step_edge_margin``).
+EDGE_FREEZE_AT = 0.6
 
 
 @dataclass(frozen=True)
@@ -159,6 +162,14 @@ class TrotParams:
             the lunar arc fell to 0.41 and 0.40 rad/s of 0.5 asked (its bench floor is ±15 %);
             the fall test no longer reads this plane alone (``_fall_ground``).
         plane_max_slope_deg: Steepest slope the footholds' plane may report, deg.
+        step_edge_margin: Footholds off step edges (``FootholdField.off_edges``): a landing
+            point whose footprint (foot radius + this) is not flat to
+            ``step_edge_residual`` moves to the nearest flat ground, m (0: off). A foot
+            landing on a heightfield step's edge is wedged between its cells' prisms and
+            held with kilonewtons (ANYmal, 10 cm steps: 5 s at 20-28 kN, then over).
+        step_edge_residual: Largest departure of the footprint's ground from a plane that
+            counts as flat, m (a 10 cm step's edge reads 0.015-0.043, 5 cm ones half
+            that; ESRIC's lunar ground at most 0.0045).
     """
 
     period_slow: float = 0.5
@@ -210,6 +221,8 @@ class TrotParams:
     max_swing_lift: float = MAX_SWING_LIFT
     plane_min_spread: float = 0.25
     plane_max_slope_deg: float = 35.0
+    step_edge_margin: float = 0.0
+    step_edge_residual: float = 0.01
 
 
 def adapt_to_gravity(params: TrotParams, g: float) -> TrotParams:
@@ -389,6 +402,8 @@ class TrotController:
         self._land_cache_xy = np.full((2, 4), np.inf)
         self._land_cache_z = np.zeros(4)
         self._land_shift = np.zeros((2, 4))
+        self._edge_keep = np.full((2, 4), np.nan)  # this swing's landing point off a step edge
+        self._edge_frozen = np.full((2, 4), np.nan)  # its Raibert point, frozen late in the swing
         self._lift = np.full(4, self.params.step_height)
         self._qdes_prev: np.ndarray | None = None
         self._period = self.params.period_slow
@@ -666,6 +681,8 @@ class TrotController:
             ay.append(ry[i] + py)
         lxs = [a + o for a, o in zip(ax, ox, strict=True)]
         lys = [a + o for a, o in zip(ay, oy, strict=True)]
+        if p.step_edge_margin > 0.0:
+            self._freeze_landing(swing, s, lxs, lys)
         if self.height_fn is not None and not self._landing_moved(lxs, lys):
             # _landing_height's cache hit (most ticks), without its numpy calls.
             lzs = self._land_cache_z.tolist()
@@ -727,6 +744,21 @@ class TrotController:
         else:
             self._ctrl[self._act] = np.array(out).T.ravel()
 
+    def _freeze_landing(self, swing: int, s: tuple[float, ...], lxs: list[float],
+                        lys: list[float]) -> None:
+        """Late in a swing whose landing point was moved off a step edge, the (Raibert)
+        landing point stays where it was at ``EDGE_FREEZE_AT`` of the swing (``lxs``, ``lys``
+        changed in place): a point re-placed as the body's velocity wobbles jumped 10-20 cm
+        between ticks near a step, and the foot, flung after it, hit the step's face."""
+        keep = self._edge_keep[0]
+        fr = self._edge_frozen
+        for i in range(4):
+            if not swing >> i & 1 or s[i] < EDGE_FREEZE_AT or keep[i] != keep[i]:
+                continue
+            if fr[0, i] != fr[0, i]:
+                fr[0, i], fr[1, i] = lxs[i], lys[i]
+            lxs[i], lys[i] = float(fr[0, i]), float(fr[1, i])
+
     def _landing_moved(self, lxs: list[float], lys: list[float]) -> bool:
         """:meth:`_landing_height`'s ``np.abs(lxy - cache).max() > tolerance`` on floats
         (a NaN makes numpy's max NaN, and the test False)."""
@@ -759,8 +791,15 @@ class TrotController:
             if field is None:
                 self._land_cache_z = np.asarray(self.height_fn(lxy[0], lxy[1])) + self._r
             else:
-                placed = field.place(lxy.copy(), self._r, anchor,
-                                     self.params.step_cap + FOOTHOLD_EXTRA_REACH)
+                reach = self.params.step_cap + FOOTHOLD_EXTRA_REACH
+                placed = field.place(lxy.copy(), self._r, anchor, reach)
+                if self.params.step_edge_margin > 0.0:
+                    before = placed.copy()
+                    placed = field.off_edges(placed, self._r, anchor, reach,
+                                             self.params.step_edge_margin,
+                                             self.params.step_edge_residual, self._edge_keep)
+                    moved_off = np.any(placed != before, axis=0)
+                    self._edge_keep[:, moved_off] = placed[:, moved_off]
                 self._land_shift = placed - lxy
                 self._land_cache_z = field.height(placed, self._r)
                 top = field.clearance(self._swing_start[:2], placed, self._r)
@@ -929,6 +968,8 @@ class TrotController:
             self._swing_start[:, mk] = self._foothold[:, mk]
             if self._field is not None:
                 self._land_cache_xy[:, mk] = np.inf  # a new swing: new start, new clearance
+                self._edge_keep[:, mk] = np.nan
+                self._edge_frozen[:, mk] = np.nan
         early = in_swing & window & late & touch_bits
         land = in_swing & (~window | early) & _ALL
         if land:
@@ -1067,6 +1108,10 @@ class TrotController:
             off *= np.minimum(1.0, p.step_cap / np.maximum(on, 1e-9))
             col[0, 0], col[1, 0] = px, py
             lxy = rxy + col[:2] + off
+            if p.step_edge_margin > 0.0:
+                fx, fy = lxy.tolist()
+                self._freeze_landing(swing, (s_a, s_b, s_b, s_a), fx, fy)
+                lxy = np.array((fx, fy))
             lz = self._landing_height(lxy, plane, rxy + col[:2]) - p.land_depth
             # Cycloid horizontally (zero speed at both ends), lift on top of the blend;
             # the vertical profile runs ahead of the horizontal one (``descend_at``).
