@@ -210,4 +210,9 @@ RECOVERY = RecoveryParams(
                  ((-0.69, 0.06, 0.40), (0.43, -1.39, 0.38))),
     roll_s=3.0,
     settle_s=1.5,
+    # Fall reflex [EST] tuned (pushes of 720-1080 N sideways + 160-240 N m of roll for 0.25 s,
+    # both directions, two headings): legs tucked for 0.75 s after the fall is detected —
+    # up again in 9 of 12 (6 of 12 untucked; 1.25 s: 8 of 12). Untucked, the feet landed
+    # 5-8 cm deep in the flat heightfield, held there by its prism faces (docs/design.md §4.5).
+    tuck_s=0.75,
 )

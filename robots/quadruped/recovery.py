@@ -74,6 +74,13 @@ class RecoveryParams:
             other way; hip flexion and knee in rad, signed as the standing pose's. None:
             the swing-back and lever moves above.
         phase_s: Time of each of ``side_phases``, s (the last is held to ``roll_s``).
+        tuck_s: Fall reflex: for this long after the fall is detected (before the first
+            settle) the legs tuck in — abduction zero, knees fully bent (``tuck_kfe``) —
+            s (0: off). Traced (a standing ANYmal shoved over, docs/design.md §4.5):
+            with the legs out it landed on its side on its feet, which went 5-8 cm into
+            the flat heightfield and were held there by the cells' prism faces
+            (kilonewtons; no roll moved it); tucked, nothing catches the body and the
+            shove's roll carries it on over its back onto its belly.
     """
 
     settle_s: float = 1.0
@@ -98,6 +105,7 @@ class RecoveryParams:
     back_s: float = 1.5
     side_phases: tuple[tuple[Pose3, Pose3], ...] | None = None
     phase_s: float = 1.0
+    tuck_s: float = 0.0
 
 
 class SelfRighting:
@@ -125,6 +133,12 @@ class SelfRighting:
         self._lever_hfe = np.clip(sgn[1] * p.lever_hfe, self._lo[1], self._hi[1])
         self._lever_kfe = np.clip(sgn[2] * p.lever_kfe, self._lo[2], self._hi[2])
         self._tuck_kfe = np.clip(sgn[2] * p.tuck_kfe, self._lo[2], self._hi[2])
+        # The fall reflex's pose: legs under the hips, no abduction, knees fully bent.
+        tuck = leg_ik(self.geo, self._stand_feet)
+        tuck[0] = 0.0
+        tuck[2] = self._tuck_kfe
+        self._tuck = np.clip(tuck, self._lo, self._hi)
+        self._tuck_until = -math.inf
         self._sgn = sgn
         self.state = self.DONE
         self.tries = 0
@@ -145,9 +159,15 @@ class SelfRighting:
         """Whether the robot gave up after ``max_tries``."""
         return self.state == self.FAILED
 
-    def start(self, t: float, q: np.ndarray) -> None:
-        """Begin after a fall at sim time ``t``, the joints at ``q`` (3, 4)."""
+    def start(self, t: float, q: np.ndarray, rot: np.ndarray | None = None) -> None:
+        """Begin after a fall at sim time ``t``, the joints at ``q`` (3, 4), the base
+        rotation ``rot`` (3, 3; world from body), if known: a body already on its back
+        (rolled past ``back_roll``) does not tuck its legs (``tuck_s``)."""
         self.tries = 0
+        p = self.params
+        on_back = rot is not None and abs(math.atan2(-float(rot[2, 1]),
+                                                     float(rot[2, 2]))) > p.back_roll
+        self._tuck_until = t + (0.0 if on_back else p.tuck_s)
         self._enter(self.SETTLE, t, q)
 
     def _enter(self, state: int, t: float, q: np.ndarray) -> None:
@@ -233,6 +253,10 @@ class SelfRighting:
         # Roll about the body's long axis: 0 upright, +90° on the left side, ±180° on the back.
         phi = math.atan2(-float(rot[2, 1]), up)
         if s == self.SETTLE:
+            if t < self._tuck_until:
+                # The fall reflex; the settle starts from the tucked pose when it ends.
+                self._enter(self.SETTLE, t, self._tuck)
+                return self._tuck
             if el >= p.settle_s:
                 if tilt > p.upright_tilt:
                     # The lower side: the body's y axis points down on the left side (on

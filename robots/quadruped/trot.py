@@ -1024,7 +1024,8 @@ class TrotController:
             self._fallen = True
             self.falls += 1
             if self._righting is not None:
-                self._righting.start(t, data.qpos[self._jq])
+                self._righting.start(t, data.qpos[self._jq],
+                                     data.xmat[self._base].reshape(3, 3))
         if self._fallen:
             # A fallen robot stops trotting, as real quadrupeds do after a fall: the gait
             # solved for a body on its back commands whole-leg swings into the ground,

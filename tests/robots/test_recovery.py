@@ -104,13 +104,19 @@ def test_lunar_gravity_stretches_the_gait_and_spot_walks() -> None:
     assert tracking_stats(res, settle=4.0)["mean"]["vx"] == pytest.approx(0.6, rel=0.05)
 
 
-@pytest.mark.parametrize("kind", ["spot", pytest.param("anymal", marks=pytest.mark.xfail(
-    strict=True, reason="ANYmal pushed over lands leaning ~55° on its side, legs under it; neither "
-    "the lever nor the phased roll (tuned lying flat on a side) rolls it from there: it "
-    "gives up (docs/design.md §4.5)"))])
-def test_pushed_over_onto_its_side_it_stands_again_within_20_s(kind: str) -> None:
+@pytest.mark.parametrize(("kind", "side"), [
+    ("spot", 1.0),
+    pytest.param("spot", -1.0, marks=pytest.mark.xfail(
+        strict=True, reason="Spot shoved to its right is thrown ~3 m and lands on its back or "
+        "leaning ~57° on a side; neither the lever nor the swing-back rolls it from there, and "
+        "from its back its legs cannot reach the ground (docs/design.md §4.5)")),
+    ("anymal", 1.0),
+    ("anymal", -1.0),
+], ids=["spot-left", "spot-right", "anymal-left", "anymal-right"])
+def test_pushed_over_onto_its_side_it_stands_again_within_20_s(kind: str, side: float) -> None:
     """A shove at the body's side rolls the standing robot onto its side (the push is real
-    physics, applied as an external force); it rolls to its belly and stands again."""
+    physics, applied as an external force); it rolls to its belly and stands again. ``side``
+    +1 shoves it towards its left (+y), -1 towards its right."""
     scene, h = _scene(kind)
     c = h.controller
     d = scene.data
@@ -123,8 +129,8 @@ def test_pushed_over_onto_its_side_it_stands_again_within_20_s(kind: str) -> Non
         c.set_goal(0.0, 0.0, 0.0)
         f = np.zeros(6)
         if t0 <= t < t0 + 0.25:
-            f[:3] = (0.0, 900.0, 0.0)
-            f[3:] = (-200.0, 0.0, 0.0)
+            f[:3] = (0.0, 900.0 * side, 0.0)
+            f[3:] = (-200.0 * side, 0.0, 0.0)
         d.xfrc_applied[h.base_body] = f
 
     runner.every("push", runner.control_dt, tick)
