@@ -139,7 +139,8 @@ CAPABILITIES = Capabilities(
 # Gait [design] §4.3, §8.1: duty 0.5, 8 cm step. Period 0.4 s, not the design's 0.5 s [EST]
 # tuned: at 0.5 s ANYmal's body rolled ±0.45 rad while turning at 0.8 m/s on the 10° slope
 # and fell in 2 of 4 start headings (slope_10deg, 120 s survival schedule), and once on
-# 5 cm steps; at 0.4 s it survived every heading on every terrain but the 10 cm steps.
+# 5 cm steps; at 0.4 s it survived every heading on every terrain but the 10 cm steps (see
+# step_edge_margin below for those).
 GAIT = TrotParams(
     period_slow=0.4,
     period_fast=0.4,
@@ -189,7 +190,8 @@ GAIT = TrotParams(
     edge_max_deg=28.0,
     # Footholds off step edges [EST] traced: steps_10cm (bench, 120 s) the RF foot came down
     # on a step's edge at 74.6 s, was wedged in the heightfield at 20-28 kN for 5 s while
-    # the body pitched 30-45°, and when it tore free the body rolled over (80.1 s).
+    # the body pitched 30-45°, and when it tore free the body rolled over (80.1 s). Seeds
+    # 0-2 x 4 start headings: falls 5 of 12 -> 2 of 12 (a 6 cm margin: 6 of 12).
     step_edge_margin=0.04,
 )
 
