@@ -139,7 +139,8 @@ CAPABILITIES = Capabilities(
 # Gait [design] §4.3, §8.1: duty 0.5, 8 cm step. Period 0.4 s, not the design's 0.5 s [EST]
 # tuned: at 0.5 s ANYmal's body rolled ±0.45 rad while turning at 0.8 m/s on the 10° slope
 # and fell in 2 of 4 start headings (slope_10deg, 120 s survival schedule), and once on
-# 5 cm steps; at 0.4 s it survived every heading on every terrain but the 10 cm steps.
+# 5 cm steps; at 0.4 s it survived every heading on every terrain but the 10 cm steps (see
+# step_edge_margin below for those).
 GAIT = TrotParams(
     period_slow=0.4,
     period_fast=0.4,
@@ -187,6 +188,11 @@ GAIT = TrotParams(
     # crest onto its slip face (2° to 41° within 0.8 m; friction 0.8 holds to 38.7°) and
     # fell at 61.9 s; the inclination around the base (steep_*) saw it only once on it.
     edge_max_deg=28.0,
+    # Footholds off step edges [EST] traced: steps_10cm (bench, 120 s) the RF foot came down
+    # on a step's edge at 74.6 s, was wedged in the heightfield at 20-28 kN for 5 s while
+    # the body pitched 30-45°, and when it tore free the body rolled over (80.1 s). Seeds
+    # 0-2 x 4 start headings: falls 5 of 12 -> 2 of 12 (a 6 cm margin: 6 of 12).
+    step_edge_margin=0.04,
 )
 
 # Cautious slowdown (robots/quadruped/caution.py, issue 13 item 6), off in GAIT (ESRIC keeps
@@ -206,4 +212,9 @@ RECOVERY = RecoveryParams(
                  ((-0.69, 0.06, 0.40), (0.43, -1.39, 0.38))),
     roll_s=3.0,
     settle_s=1.5,
+    # Fall reflex [EST] tuned (pushes of 720-1080 N sideways + 160-240 N m of roll for 0.25 s,
+    # both directions, two headings): legs tucked for 0.75 s after the fall is detected —
+    # up again in 9 of 12 (6 of 12 untucked; 1.25 s: 8 of 12). Untucked, the feet landed
+    # 5-8 cm deep in the flat heightfield, held there by its prism faces (docs/design.md §4.5).
+    tuck_s=0.75,
 )
