@@ -22,7 +22,7 @@ import yaml
 # differ from run to run and engine to engine, everything else is a function of the inputs).
 FIGURES = ("t99_s", "t95_s", "coverage_final", "falls", "slips", "t80_science_s", "lost",
            "double_owned", "rocks_analysed", "fixtures_verified", "queued_at_end",
-           "source_error_max_m")
+           "source_error_max_m", "floor_mapped")
 TIMING = ("real_time_factor", "wall_s")
 
 
@@ -121,6 +121,8 @@ def run_figures(s: dict) -> dict:
         "fixtures_verified": None if fx is None else fx.get("verified_by_robots"),
         "queued_at_end": None if dz is None else dz.get("queued_at_end"),
         "source_error_max_m": (None if not errors or None in errors else max(errors)),
+        # Indoor missions: the share of the reachable floor mapped (ENRICH's 99 % floor).
+        "floor_mapped": s.get("floor", {}).get("floor_mapped_fraction"),
         "physics_diverged": s.get("physics_diverged"),
         "sim_s": s["sim_s"],
         "real_time_factor": s["real_time_factor"], "wall_s": s["wall_s"],

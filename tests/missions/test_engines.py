@@ -190,12 +190,15 @@ def test_a_sweep_row_takes_the_figures_each_mission_has() -> None:
 
     indoor = run_figures(_summary(
         fixtures={"verified_by_robots": 4}, dead_zones={"queued_at_end": 0},
-        radiation={"sources": [{"error_m": 0.2}, {"error_m": 0.7}]}))
+        radiation={"sources": [{"error_m": 0.2}, {"error_m": 0.7}]},
+        floor={"floor_mapped_fraction": 0.998}))
+    assert indoor["floor_mapped"] == 0.998
     assert indoor["rocks_analysed"] is None and indoor["t80_science_s"] is None
     assert (indoor["fixtures_verified"], indoor["queued_at_end"], indoor["source_error_max_m"]) == (4, 0, 0.7)
     assert indoor["falls"] == 2 and indoor["slips"] == 4
     outdoor = run_figures(_summary(science={"rocks_analysed": 9, "t80_science_s": 300.0}))
     assert outdoor["rocks_analysed"] == 9 and outdoor["fixtures_verified"] is None
+    assert outdoor["floor_mapped"] is None
     # A source never located reads None, not the largest of the others.
     missed = run_figures(_summary(radiation={"sources": [{"error_m": 0.2}, {"error_m": None}]}))
     assert missed["source_error_max_m"] is None
