@@ -750,8 +750,15 @@ class Navigator:
         if c.status == "reached":
             return Command(), NavStatus.ARRIVED
         vx, wz = self.fan(obs, xy, goal, c.vx, c.wz)
-        vx, vy, wz = self.turn_clearance(obs, xy, vx, c.vy, wz, self._mover_points(xy))
+        pts = self._mover_points(xy)
+        vx, vy, wz = self.turn_clearance(obs, xy, vx, c.vy, wz, pts)
         vx, vy, wz, held_by = self.movers.avoid(obs, vx, vy, wz)
+        # A walking turn whose walking the avoidance took away is a turn in place: guarded
+        # too (ENRICH seed 3 at 498-504 s: Spot, held by the Husky 0.6-0.8 m off, kept
+        # turning at 0.6 rad/s beside it, its legs met the Husky's corner and it fell).
+        guarded = self.turn_clearance(obs, xy, vx, vy, wz, pts)
+        if guarded != (vx, vy, wz):
+            vx, vy, wz, _ = self.movers.avoid(obs, *guarded)
         if self.movers.held(now, held_by):
             self._detour(now, xy, goal, held_by)
         vx = self.lateral_cap(vx, wz)

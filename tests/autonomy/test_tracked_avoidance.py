@@ -158,3 +158,23 @@ def test_backing_out_stops_short_of_a_wall_behind() -> None:
     assert nav._escape_command(obs).vx < 0  # open ground behind: backs out
     g.cost[:, xs < 9.5] = np.inf  # a wall 0.5 m behind
     assert nav._escape_command(obs).vx == 0.0
+
+
+def test_a_walking_turn_stopped_by_a_tracked_robot_is_guarded_as_a_turn_in_place() -> None:
+    # ENRICH seed 3 at 498-504 s: Spot, held by the Husky 0.6-0.8 m ahead, kept turning at
+    # 0.6 rad/s beside it (the avoidance took the walking away, the turn stayed), its legs
+    # met the Husky's corner and it fell.
+    from autonomy.navigator import TurnClearance
+
+    a = _agent("r0", (10.0, 10.0), 1.5)
+    a.perceive(Observation(0.0, 10.0, 10.0, 0.0, scan_points=_flat_scan(),
+                           sensor_origin=np.array([10.0, 10.0, 0.5])))
+    a.share.refresh_local()
+    nav, obs = a.navigator, Observation(0.0, 10.0, 10.0, 0.0)
+    free, _ = nav.navigate(obs, (13.0, 11.0), 0.3)
+    assert free.vx > 0.35 and abs(free.wz) >= 0.9  # a walking turn: not the guard's business
+    nav.reset()
+    nav.see_tracks(np.array([[10.75, 10.0, 0.0, 0.0]]))  # a robot standing just ahead
+    held, _ = nav.navigate(obs, (13.0, 11.0), 0.3)
+    assert abs(held.wz) <= TurnClearance.KEEP_WZ  # no fast turn beside it
+    assert held.vx <= 0.0  # and no walking into it
