@@ -462,6 +462,10 @@ class MoverAvoidance:
         self.keep_out: np.ndarray | None = None
         #: Detours planned round other robots (for logs and tests).
         self.detours = 0
+        #: Close quarters (indoor missions, with ``TurnClearance.hold_turn_near_movers``):
+        #: when no speed keeps clear of a robot ahead of the way, stand instead of taking
+        #: the speed that passes farthest. Outdoors (ESRIC) the farthest pass is kept.
+        self.stop_when_boxed = False
 
     def avoid(self, obs: Observation, vx: float, vy: float, wz: float
               ) -> tuple[float, float, float, np.ndarray | None]:
@@ -544,6 +548,13 @@ class MoverAvoidance:
             margin = float((miss - np.minimum(clear, d_now)).min())
             if margin > best_margin + 1e-6:  # ties: the faster one
                 chosen, best_margin = f, margin
+        else:
+            # No speed keeps clear. Passing farthest is for a robot closing from behind;
+            # one ahead of the way is met standing (ENRICH seed 3 at 248 s: Spot came at
+            # the Husky head-on at 0.65 m/s, 0.76 m off; every speed was a collision, full
+            # speed "passed farthest", and the Husky drove into Spot and rolled it over).
+            if self.stop_when_boxed and float(rel[blocker] @ motion) > 0.0:
+                chosen = 0.0
         v, v_side = chosen * vx, chosen * vy
         if blocker is None or not forward:
             return v, v_side, wz, None  # backing or stepping aside: slowed, never held
@@ -756,9 +767,11 @@ class Navigator:
         # A walking turn whose walking the avoidance took away is a turn in place: guarded
         # too (ENRICH seed 3 at 498-504 s: Spot, held by the Husky 0.6-0.8 m off, kept
         # turning at 0.6 rad/s beside it, its legs met the Husky's corner and it fell).
-        guarded = self.turn_clearance(obs, xy, vx, vy, wz, pts)
-        if guarded != (vx, vy, wz):
-            vx, vy, wz, _ = self.movers.avoid(obs, *guarded)
+        # Indoors only (close quarters): outdoors it slowed ESRIC (paper seed 4 582 → 883 s).
+        if self.turn_clearance.hold_turn_near_movers:
+            guarded = self.turn_clearance(obs, xy, vx, vy, wz, pts)
+            if guarded != (vx, vy, wz):
+                vx, vy, wz, _ = self.movers.avoid(obs, *guarded)
         if self.movers.held(now, held_by):
             self._detour(now, xy, goal, held_by)
         vx = self.lateral_cap(vx, wz)

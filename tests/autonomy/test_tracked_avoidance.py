@@ -171,6 +171,7 @@ def test_a_walking_turn_stopped_by_a_tracked_robot_is_guarded_as_a_turn_in_place
                            sensor_origin=np.array([10.0, 10.0, 0.5])))
     a.share.refresh_local()
     nav, obs = a.navigator, Observation(0.0, 10.0, 10.0, 0.0)
+    nav.turn_clearance.hold_turn_near_movers = True  # indoors (what indoor.turn_guard_m sets)
     free, _ = nav.navigate(obs, (13.0, 11.0), 0.3)
     assert free.vx > 0.35 and abs(free.wz) >= 0.9  # a walking turn: not the guard's business
     nav.reset()
@@ -178,3 +179,25 @@ def test_a_walking_turn_stopped_by_a_tracked_robot_is_guarded_as_a_turn_in_place
     held, _ = nav.navigate(obs, (13.0, 11.0), 0.3)
     assert abs(held.wz) <= TurnClearance.KEEP_WZ  # no fast turn beside it
     assert held.vx <= 0.0  # and no walking into it
+    # Outdoors the second pass is off (it slowed ESRIC): the turn goes on, the walk does not.
+    nav.reset()
+    nav.turn_clearance.hold_turn_near_movers = False
+    outdoors, _ = nav.navigate(obs, (13.0, 11.0), 0.3)
+    assert outdoors.vx == 0.0 and abs(outdoors.wz) >= 0.9
+
+
+def test_a_robot_coming_head_on_too_near_to_keep_clear_is_met_standing() -> None:
+    # ENRICH seed 3 at 248 s: Spot came at the Husky at 0.65 m/s, 0.76 m off; every speed was
+    # a collision and full speed "passed farthest": the Husky drove into Spot and rolled it.
+    from autonomy.navigator import MoverAvoidance
+
+    m = MoverAvoidance(top_yaw_rate=1.0)
+    obs = Observation(0.0, 0.0, 0.0, 0.0)
+    m.tracks = np.array([[0.72, 0.26, -0.65, -0.18]])
+    assert m.avoid(obs, 0.56, 0.0, 0.0)[0] > 0.0  # outdoors: the farthest pass, as before
+    m.stop_when_boxed = True  # indoors (close quarters)
+    vx, _vy, _wz, held = m.avoid(obs, 0.56, 0.0, 0.0)
+    assert vx == 0.0 and held is not None
+    # One closing from behind faster than this robot walks: it goes on, as before.
+    m.tracks = np.array([[-0.8, 0.0, 1.5, 0.0]])
+    assert m.avoid(obs, 0.5, 0.0, 0.0)[0] > 0.0
