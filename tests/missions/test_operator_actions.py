@@ -48,10 +48,10 @@ def test_an_operator_assignment_is_honoured_in_the_mission(tmp_path) -> None:
     scn = load_scenario("enrich", [
         f"operators.actions=[{{at_s: 2, assign: {{task: {key}, robot: spot}}}}]",
         "indoor.drain_s=0"])
-    # 200 s: at the session-8 code (robots track each other) Spot closes the drain valve at the
-    # same panel first (70.8-127 s) and takes the button after; it was verified before
-    # 150 s when Spot pressed first.
-    m = Mission(scn, RunOptions(duration_s=200.0, record=False, out_dir=tmp_path))
+    # 260 s: Spot closes the drain valve at the same panel first and takes the button after
+    # (session 8: valve 70.8-127 s; session 9, robots standing in close quarters instead of
+    # passing: valve 117.5-211 s, button taken at 211.5 s and pressed by 235.5 s).
+    m = Mission(scn, RunOptions(duration_s=260.0, record=False, out_dir=tmp_path))
     owners: set[str | None] = set()
 
     def sample(t: float) -> None:
@@ -68,4 +68,4 @@ def test_an_operator_assignment_is_honoured_in_the_mission(tmp_path) -> None:
     assert "spot" in owners, owners  # Spot took the assigned task
     assert owners <= {None, "", "spot"}, owners  # nobody else ever held it
     assert fx["by"] == "spot" and fx["stage_at_mc"] == "done", json.dumps(fx)
-    assert fx["verified_at_s"] is not None and fx["verified_at_s"] < 200.0, json.dumps(fx)
+    assert fx["verified_at_s"] is not None and fx["verified_at_s"] < 260.0, json.dumps(fx)
