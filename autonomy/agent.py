@@ -350,10 +350,8 @@ class RobotAgent:
         )
         self.navigator = Navigator(self.id, self.own, self.share, self.path_cost,
                                    cfg.top_speed, cfg.top_yaw_rate, on_event=self._event)
-        if cfg.turn_guard_m > 0:  # indoors: a wider guard, and no turn while one is near
-            self.navigator.turn_clearance.movers_m = cfg.turn_guard_m
-            self.navigator.turn_clearance.hold_turn_near_movers = True
-            self.navigator.movers.stop_when_boxed = True
+        if cfg.turn_guard_m > 0:  # indoors
+            self.navigator.close_quarters(cfg.turn_guard_m)
         self.navigator.slow_zones = np.asarray(cfg.slow_zones, float).reshape(-1, 5)
         origin, spacing, threshold = cfg.science
         self.deposit = DepositMapper(origin, spacing, threshold)

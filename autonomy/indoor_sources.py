@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from autonomy.navigator import DOORWAY_CLEAR_M
+from autonomy.navigator import doorway_boxes
 from autonomy.radiation_map import RadiationConfig
 from autonomy.task_sources import TaskSource, TaskSourceContext, register_task_source
 from autonomy.tasks import Stage
@@ -72,8 +72,7 @@ class ReturnToCommSource(TaskSource):
         # the places where the robot sees another robot standing.
         taken = [(t.x, t.y) for t in ctx.tasks() if t.kind == "return_to_comm"
                  and t.stage == Stage.LIVE and t.params.get("robot") != ctx.robot_id]
-        zones = np.asarray(ctx.config.slow_zones, float).reshape(-1, 5)[:, :4]
-        keep_clear = zones + np.array([-1.0, -1.0, 1.0, 1.0]) * DOORWAY_CLEAR_M
+        keep_clear = doorway_boxes(ctx.config.slow_zones)
         goal = comms.map.nearest_good(x, y, comms.config.good_quality, ctx.path_distances,
                                       interior_m=comms.config.interior_m,
                                       avoid=taken + standing, keep_clear=keep_clear)

@@ -157,6 +157,13 @@ STEP_PROBE_RADII = np.repeat([0.45, 0.65], 3)
 STEP_PROBE_SPREAD = np.radians(np.tile([-30.0, 0.0, 30.0], 2))
 
 
+def doorway_boxes(slow_zones: np.ndarray) -> np.ndarray:
+    """Slow-zone rows (xmin, ymin, xmax, ymax, ...) grown by ``DOORWAY_CLEAR_M``: what comm
+    points and idle robots keep clear of, rows (xmin, ymin, xmax, ymax)."""
+    zones = np.asarray(slow_zones, float).reshape(-1, 5)[:, :4]
+    return zones + np.array([-1.0, -1.0, 1.0, 1.0]) * DOORWAY_CLEAR_M
+
+
 def way_clear(gmap: GridMap, xy: np.ndarray, heading: float) -> bool:
     """Whether a step from ``xy`` toward world bearing ``heading`` (rad) keeps off the
     obstacles of ``gmap``: the turn guard's sidestep and the stuck robot's backing out are
@@ -538,8 +545,9 @@ class MoverAvoidance:
             # pusher, so by its tracked velocity the push keeps the distance. ENRICH
             # seed 3 at 558 s: the Husky drove on at 0.5 m/s into Spot 0.6 m off, whose
             # tracked velocity was its own push, and pressed it into the corridor wall.
-            ok = (miss >= clear) | ((miss >= d_now - 1e-3)
-                                    & (_closest_approach(rel, f * motion) >= d_now - 1e-3))
+            ok = miss >= clear
+            if not ok.all():
+                ok |= (miss >= d_now - 1e-3) & (_closest_approach(rel, f * motion) >= d_now - 1e-3)
             if ok.all():
                 chosen = f
                 break
@@ -668,6 +676,9 @@ class Navigator:
         #: (xmin, ymin, xmax, ymax, speed) rows: within one, or 0.5 m ahead inside one,
         #: the forward speed is capped (door sills, cable ramps; set by the agent).
         self.slow_zones = np.zeros((0, 5))
+        #: Close quarters (:meth:`close_quarters`): a turn left in place by the avoidance goes
+        #: through the turn guard again.
+        self.guard_left_turns = False
         self._doorway_goal: tuple[float, float] | None = None
         self._doorway_retry = -math.inf
         self._path_goal: tuple[float, float] | None = None
@@ -679,6 +690,15 @@ class Navigator:
     def detours(self) -> int:
         """Detours planned round other robots."""
         return self.movers.detours
+
+    def close_quarters(self, guard_m: float) -> None:
+        """Indoor missions: the turn guard widened to ``guard_m`` against other robots with
+        no turn while one is in the sweep, a robot ahead that no speed keeps clear of met
+        standing, and a turn left in place by the avoidance guarded again (§2.1)."""
+        self.turn_clearance.movers_m = guard_m
+        self.turn_clearance.hold_turn_near_movers = True
+        self.movers.stop_when_boxed = True
+        self.guard_left_turns = True
 
     def use_follower(self, precise: bool) -> None:
         """Stop precisely at goals (``precise``) or flow through them (exploration)."""
@@ -768,7 +788,7 @@ class Navigator:
         # too (ENRICH seed 3 at 498-504 s: Spot, held by the Husky 0.6-0.8 m off, kept
         # turning at 0.6 rad/s beside it, its legs met the Husky's corner and it fell).
         # Indoors only (close quarters): outdoors it slowed ESRIC (paper seed 4 582 → 883 s).
-        if self.turn_clearance.hold_turn_near_movers:
+        if self.guard_left_turns:
             guarded = self.turn_clearance(obs, xy, vx, vy, wz, pts)
             if guarded != (vx, vy, wz):
                 vx, vy, wz, _ = self.movers.avoid(obs, *guarded)
@@ -779,10 +799,6 @@ class Navigator:
             vx = self._slow_zone_cap(obs, xy, vx)
         return Command(vx, vy, wz), NavStatus.MOVING
 
-    def doorway_boxes(self) -> np.ndarray:
-        """The slow zones grown by ``DOORWAY_CLEAR_M``, rows (xmin, ymin, xmax, ymax)."""
-        return self.slow_zones[:, :4] + np.array([-1.0, -1.0, 1.0, 1.0]) * DOORWAY_CLEAR_M
-
     def clear_doorway(self, obs: Observation) -> Command:
         """What an idle robot does: nothing, unless it stands within ``DOORWAY_CLEAR_M`` of
         a doorway's (or ramp's) slow zone; then it walks out of it, across the zone's
@@ -792,7 +808,7 @@ class Navigator:
         """
         if not len(self.slow_zones) or obs.now < self._doorway_retry:
             return Command()
-        boxes = self.doorway_boxes()
+        boxes = doorway_boxes(self.slow_zones)
         xy = np.array([obs.x, obs.y])
         inside = points_in_boxes(xy[None, :], boxes)[0]
         if not inside.any():

@@ -171,7 +171,7 @@ def test_a_walking_turn_stopped_by_a_tracked_robot_is_guarded_as_a_turn_in_place
                            sensor_origin=np.array([10.0, 10.0, 0.5])))
     a.share.refresh_local()
     nav, obs = a.navigator, Observation(0.0, 10.0, 10.0, 0.0)
-    nav.turn_clearance.hold_turn_near_movers = True  # indoors (what indoor.turn_guard_m sets)
+    nav.close_quarters(1.0)  # indoors (what indoor.turn_guard_m sets)
     free, _ = nav.navigate(obs, (13.0, 11.0), 0.3)
     assert free.vx > 0.35 and abs(free.wz) >= 0.9  # a walking turn: not the guard's business
     nav.reset()
@@ -181,7 +181,7 @@ def test_a_walking_turn_stopped_by_a_tracked_robot_is_guarded_as_a_turn_in_place
     assert held.vx <= 0.0  # and no walking into it
     # Outdoors the second pass is off (it slowed ESRIC): the turn goes on, the walk does not.
     nav.reset()
-    nav.turn_clearance.hold_turn_near_movers = False
+    nav.guard_left_turns = False
     outdoors, _ = nav.navigate(obs, (13.0, 11.0), 0.3)
     assert outdoors.vx == 0.0 and abs(outdoors.wz) >= 0.9
 
