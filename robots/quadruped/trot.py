@@ -170,6 +170,20 @@ class TrotParams:
         step_edge_residual: Largest departure of the footprint's ground from a plane that
             counts as flat, m (a 10 cm step's edge reads 0.015-0.043, 5 cm ones half
             that; ESRIC's lunar ground at most 0.0045).
+        restance_tilt_deg: Standing still, a body this far off its desired roll or pitch
+            takes one gait cycle of steps in place, which plants the feet under the hips
+            again, deg (90: never). Why: a stance left skewed by a stop in mid-turn loads
+            one side's feet lightly; MuJoCo's soft friction lets a lightly loaded foot
+            creep under the legs' sideways push, the support narrows, the body rolls
+            further onto the loaded side, and the creep feeds itself. Spot with its arm
+            stood idle 115 s in ENRICH (seed 4) while its roll crept from -3° to -11°,
+            then tipped over; on flat ground, a stop after 1.8 s of 0.3 m/s sideways at
+            -0.6 rad/s crept from 5° to 11.5° in 150 s.
+        restance_growth_deg: ... and only once the error has grown this much since the
+            stance settled (1 s after the last step), deg: a creep, not a stance that
+            stands tilted on rough ground (ESRIC seed 1 lost 38 s of t99 when every
+            standing error over 4° re-stanced).
+        restance_every_s: Least time between two re-stances, s.
     """
 
     period_slow: float = 0.5
@@ -223,6 +237,9 @@ class TrotParams:
     plane_max_slope_deg: float = 35.0
     step_edge_margin: float = 0.0
     step_edge_residual: float = 0.01
+    restance_tilt_deg: float = 90.0
+    restance_growth_deg: float = 2.0
+    restance_every_s: float = 3.0
 
 
 def adapt_to_gravity(params: TrotParams, g: float) -> TrotParams:
@@ -317,6 +334,7 @@ class TrotController:
         self._righting = SelfRighting(dims, recovery) if recovery is not None else None
         self.falls = 0
         self.recoveries = 0
+        self.restances = 0  # re-stances since the last reset
         #: The cautious slowdown's state (None when ``params.caution`` is None).
         self.caution = Caution(params.caution) if params.caution is not None else None
         self._sites = np.array([nid(mujoco.mjtObj.mjOBJ_SITE, f"{lg}_foot") for lg in LEGS])
@@ -362,6 +380,7 @@ class TrotController:
         self._hold = None
         self.falls = 0
         self.recoveries = 0
+        self.restances = 0
         if self.caution is not None:
             self.caution.reset()
         self._slip_t = np.full(4, math.inf)  # inf: not planted; -inf: anchored
@@ -413,6 +432,10 @@ class TrotController:
         self._edge_t = -math.inf
         self._edge = False
         self.edge_stops = 0
+        self._restance_until = -math.inf  # stepping in place until then (re-stance)
+        self._restance_ok = -math.inf  # no new re-stance before then
+        self._stood_at = -math.inf  # the gait clock stopped then
+        self._stand_err: float | None = None  # attitude error once the stance settled, rad
 
     def set_goal(self, vx: float, vy: float, wz: float) -> None:
         """Set the body-frame velocity goal (m/s, m/s, rad/s); clamped to the limits."""
@@ -483,6 +506,26 @@ class TrotController:
             self._ctrl_view = None
         self._ctrl = data.ctrl
         self._qm_view = None  # joint angles are not contiguous in qpos: read them per tick
+
+    def _check_stance(self, t: float, roll: float, pitch: float, r20: float, r21: float,
+                      r22: float, period: float) -> None:
+        """Standing still: step in place for one cycle if the body has crept more than
+        ``restance_growth_deg`` off the attitude error it settled with, to more than
+        ``restance_tilt_deg`` off its desired attitude (see :class:`TrotParams`)."""
+        p = self.params
+        if t - self._stood_at < 1.0:
+            return
+        roll_a = math.atan2(r21, r22)
+        pitch_a = -math.asin(min(max(r20, -1.0), 1.0))
+        err = max(abs(roll_a - roll), abs(pitch_a - pitch))
+        if self._stand_err is None:
+            self._stand_err = err
+            return
+        if err > math.radians(p.restance_tilt_deg) and (
+                err - self._stand_err > math.radians(p.restance_growth_deg)):
+            self._restance_until = t + period
+            self._restance_ok = t + period + p.restance_every_s
+            self.restances += 1
 
     def _fit_plane(self) -> None:
         """Least-squares plane z = mz + gx (x - mx) + gy (y - my) through the footholds."""
@@ -930,6 +973,7 @@ class TrotController:
             or gvx != 0.0
             or gvy != 0.0
             or gwz != 0.0
+            or t < self._restance_until
         )
         frac = min(speed / p.fast_speed, 1.0)
         period = p.period_slow + (p.period_fast - p.period_slow) * frac
@@ -986,6 +1030,8 @@ class TrotController:
         stance = _ALL & ~swing
         if self._walking and not moving and not swing:
             self._walking = False  # all four feet down and nothing asked: stop the clock
+            self._stood_at = t
+            self._stand_err = None
 
         # A foot whose swing ended in the air keeps reaching down (at ``probe_speed``, at
         # most ``probe_depth``) until it is loaded; then it stays where it is.
@@ -1052,6 +1098,8 @@ class TrotController:
             follow += u * (p.steep_attitude - follow)
         pitch = -follow * math.atan(slope_f)
         roll = follow * math.atan(slope_l)
+        if not moving and t >= self._restance_ok:
+            self._check_stance(t, roll, pitch, r20, r21, r22, period)
         if caution is not None:
             self._sense_caution(caution, t, roll, pitch, r20, r21, r22, wx, wy, feet, touch_bits,
                                 stance, swing, s_a, s_b, ph_a, ph_b, duty)

@@ -187,6 +187,11 @@ GAIT = TrotParams(
     # stance stiffness × (g / 9.81)^0.75 (0.26 on the Moon); at full stiffness the
     # Moon-weight body bounced off its stance feet and fell within 5-11 s.
     low_gravity_stiffness=0.75,
+    # Standing still, 4° off the desired attitude and 2° more than when the stance settled
+    # re-plants the feet (one cycle in place) [EST] traced: ENRICH seed 4, Spot with its arm idle 115 s crept from -3° to -11° of
+    # roll and tipped over (TrotParams.restance_tilt_deg). ANYmal keeps it off: it does not
+    # stand still long (its idle stance steps every few seconds).
+    restance_tilt_deg=4.0,
 )
 
 # Cautious slowdown (robots/quadruped/caution.py, issue 13 item 6), off in GAIT (ESRIC keeps
