@@ -52,6 +52,17 @@ class ReturnToCommSource(TaskSource):
             for t in mine:
                 ctx.cancel_task(t.id)
             return
+        x, y = ctx.position()
+        if mine and not comms.link_ok and not np.isfinite(
+                ctx.path_distances((x, y), np.array([[mine[0].x, mine[0].y]]))[0]):
+            # The robot gave its trip up (stuck on the way: the point is avoided for a
+            # while, §3.12) or its map no longer reaches the point: another point, now. Kept,
+            # the reserved trip blocked a new one while nobody could take it, and the robot
+            # stood idle in the dead zone with its messages (ENRICH seed 4: Spot 180 s, and
+            # ANYmal's 5 messages still queued when the drain ended).
+            for t in mine:
+                ctx.cancel_task(t.id)
+            mine = []
         tracked = ctx.tracked_robots()
         standing = [(float(r[0]), float(r[1])) for r in tracked
                     if math.hypot(r[2], r[3]) < STANDING_MPS]
@@ -67,7 +78,6 @@ class ReturnToCommSource(TaskSource):
         # leaving at the first bar of signal lost it).
         if mine or comms.link_ok:
             return
-        x, y = ctx.position()
         # Other robots' trips are in the replica: their comm points are left to them; so are
         # the places where the robot sees another robot standing.
         taken = [(t.x, t.y) for t in ctx.tasks() if t.kind == "return_to_comm"

@@ -308,3 +308,36 @@ def test_a_trip_whose_comm_point_another_robot_stands_on_goes_elsewhere() -> Non
     a.decide(Observation(1.5, 8.0, 10.0, math.pi, link=0.0, tracks=passing))
     again = [t for t in a.node.db.tasks if t.kind == "return_to_comm" and t.stage.name == "LIVE"]
     assert [t.id for t in again] == [live[0].id]
+
+
+def test_a_trip_given_up_on_the_way_is_replaced_at_once() -> None:
+    # ENRICH seed 4: robots stuck on their way out of the vault gave their trips up; the
+    # given-up point is avoided for 180 s, and the reserved trip, kept LIVE, stopped the
+    # robot from making another: Spot stood idle in the dead zone 180 s with 5 messages.
+    net = SimNetwork(np.random.default_rng(0), LinkParams(latency_s=0.0, bandwidth_Bps=1e6),
+                     LinkParams(latency_s=0.0, bandwidth_Bps=1e6))
+    net.add_node("mc", (1.0, 10.0))
+    a = _agent(net)
+    for ix in range(5):
+        for iy in range(20):
+            a.comms.observe(ix + 0.5, iy + 0.5, 0.9)
+    for ix in range(5, 20):
+        a.comms.observe(ix + 0.5, 10.5, 0.0)
+    a.perceive(Observation(0.0, 15.0, 10.0, 0.0, scan_points=_flat_scan(),
+                           sensor_origin=np.array([15.0, 10.0, 0.5]), link=0.0))
+    a.share.refresh_local()
+    a.send_to_mc("result", b"r", 0.0)
+    a.comms.outbox.waiting[0].urgent = True
+    a.decide(Observation(0.5, 15.0, 10.0, 0.0, link=0.0))
+    a.decide(Observation(0.75, 15.0, 10.0, 0.0, link=0.0))
+    assert a.execution is not None and a.execution.task.kind == "return_to_comm"
+    first = a.execution.task
+    a.give_up(1.0, "stuck")
+    assert a.execution is None
+    a.decide(Observation(1.25, 14.0, 10.0, 0.0, link=0.0))
+    live = [t for t in a.node.db.tasks if t.kind == "return_to_comm" and t.stage.name == "LIVE"]
+    assert [t.id for t in live] != [first.id] and len(live) == 1
+    assert math.dist((live[0].x, live[0].y), (first.x, first.y)) >= 0.3
+    assert live[0].x < 5.0  # still in the covered room
+    a.decide(Observation(1.5, 14.0, 10.0, 0.0, link=0.0))
+    assert a.execution is not None and a.execution.task.id == live[0].id
