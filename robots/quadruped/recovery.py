@@ -74,6 +74,16 @@ class RecoveryParams:
             other way; hip flexion and knee in rad, signed as the standing pose's. None:
             the swing-back and lever moves above.
         phase_s: Time of each of ``side_phases``, s (the last is held to ``roll_s``).
+        phase_blend: Each of ``side_phases`` is reached by a smooth blend over this long
+            from the one before (the first: from the joints as the roll starts), s (0: a
+            step). Stepped, Spot's feet struck the flat heightfield and sank 7 cm into it
+            (centres 4 cm under the surface) with no load on the legs; blended, they stay
+            on it and carry the body.
+        fold_tuck_s: Before the fold, for this long the legs tuck (knees fully bent, no
+            abduction, then the thighs swing to the tucked pose), s (0: the fold blends
+            straight from the roll's pose). After Spot's phased roll the legs point over
+            its back: swung down straight, the hind feet lifted its rear and it tipped
+            nose-down 40° and back to the roll.
         tuck_s: Fall reflex: for this long after the fall is detected (before the first
             settle) the legs tuck in — abduction zero, knees fully bent (``tuck_kfe``) —
             s (0: off). Traced (a standing ANYmal shoved over, docs/design.md §4.5):
@@ -105,6 +115,8 @@ class RecoveryParams:
     back_s: float = 1.5
     side_phases: tuple[tuple[Pose3, Pose3], ...] | None = None
     phase_s: float = 1.0
+    phase_blend: float = 0.0
+    fold_tuck_s: float = 0.0
     tuck_s: float = 0.0
 
 
@@ -148,6 +160,8 @@ class SelfRighting:
         self._side_t0: float | None = None
         self._back_t0 = 0.0
         self._from: np.ndarray | None = None
+        self._tilt = math.pi  # the last tilt seen (unknown: taken as fallen over)
+        self._settle_tilted = True
 
     @property
     def active(self) -> bool:
@@ -168,9 +182,13 @@ class SelfRighting:
         on_back = rot is not None and abs(math.atan2(-float(rot[2, 1]),
                                                      float(rot[2, 2]))) > p.back_roll
         self._tuck_until = t + (0.0 if on_back else p.tuck_s)
+        if rot is not None:
+            self._tilt = math.acos(min(1.0, max(-1.0, float(rot[2, 2]))))
         self._enter(self.SETTLE, t, q)
 
     def _enter(self, state: int, t: float, q: np.ndarray) -> None:
+        if state == self.SETTLE:
+            self._settle_tilted = self._tilt > self.params.upright_tilt
         self.state = state
         self._t0 = t
         self._from = q.copy()
@@ -219,6 +237,33 @@ class SelfRighting:
             q[2, i] = self._sgn[2, i] * kfe
         return np.clip(q, self._lo, self._hi)
 
+    def _phased(self, t: float) -> np.ndarray:
+        """The phased side roll's joint targets at sim time ``t`` (``side_phases``, each
+        blended in over ``phase_blend`` from the one before)."""
+        p = self.params
+        phases = p.side_phases or ()
+        k = min(int((t - self._side_t0) / p.phase_s), len(phases) - 1)
+        goal = self._group_pose(self._side, *phases[k])
+        if p.phase_blend <= 0.0:
+            return goal
+        prev = self._from if k == 0 else self._group_pose(self._side, *phases[k - 1])
+        u = min(max((t - self._side_t0 - k * p.phase_s) / p.phase_blend, 0.0), 1.0)
+        return prev + (goal - prev) * (u * u * (3.0 - 2.0 * u))
+
+    def _fold_tuck(self, u: float) -> np.ndarray:
+        """The fold's tuck at ``u`` in [0, 1] (``fold_tuck_s``): over the first half the
+        knees bend fully and the abduction goes to zero, the thighs where they are; over the
+        second the thighs swing to the tucked pose (``tuck_s``'s), so the feet pass close
+        to the hips instead of sweeping the ground."""
+        bent = self._from.copy()
+        bent[0] = 0.0
+        bent[2] = self._tuck_kfe
+        if u < 0.5:
+            v = 2.0 * u
+            return self._from + (bent - self._from) * (v * v * (3.0 - 2.0 * v))
+        v = 2.0 * u - 1.0
+        return bent + (self._tuck - bent) * (v * v * (3.0 - 2.0 * v))
+
     def _back_pose(self, lower: float) -> np.ndarray:
         """On the back: every leg straight and abducted to its limit towards the side that
         is to go down; the legs' weight tips the body off its back onto that side."""
@@ -247,7 +292,7 @@ class SelfRighting:
         """
         p = self.params
         up = float(rot[2, 2])
-        tilt = math.acos(min(1.0, max(-1.0, up)))
+        tilt = self._tilt = math.acos(min(1.0, max(-1.0, up)))
         el = t - self._t0
         s = self.state
         # Roll about the body's long axis: 0 upright, +90° on the left side, ±180° on the back.
@@ -271,9 +316,11 @@ class SelfRighting:
                     self._enter(self.ROLL, t, q)
                 else:
                     self._enter(self.FOLD, t, q)
-            if p.side_phases:
+            if p.side_phases and self._settle_tilted:
                 # The phased roll starts from the legs in the standing pose (as it was
-                # tuned): they move there while the body settles.
+                # tuned): they move there while the body settles. (Not on its belly: there
+                # the fold sets it on its legs. Spot knocked flat, its legs folded, jumped
+                # off them as they straightened, tipped nose-up and landed on its back.)
                 return self._blend(self._pose(1.0), el / (0.5 * p.settle_s))
             return self._from
         if s == self.ROLL:
@@ -286,17 +333,24 @@ class SelfRighting:
                     return self._back_pose(self._side)
                 self._side_t0 = t  # off its back: the side roll from here
             if p.side_phases:
-                k = min(int((t - self._side_t0) / p.phase_s), len(p.side_phases) - 1)
-                return self._group_pose(self._side, *p.side_phases[k])
+                return self._phased(t)
             if self._lean:
                 return self._lever_pose(self._side)
             return self._roll_pose(self._side, t - self._side_t0 >= p.swing_s)
         if s == self.FOLD:
+            tk = p.fold_tuck_s
             if tilt > p.upright_tilt:
                 self._enter(self.SETTLE, t, q)  # tipped back while folding: roll again
-            elif el >= p.fold_s:
+            elif el >= p.fold_s + tk:
                 self._enter(self.STAND, t, q)
-            return self._blend(self._pose(p.fold_height, p.fold_spread), el / p.fold_s)
+            if el < tk:
+                return self._fold_tuck(el / tk)
+            goal = self._pose(p.fold_height, p.fold_spread)
+            if tk <= 0.0:
+                return self._blend(goal, el / p.fold_s)
+            tuck = self._tuck
+            u = min((el - tk) / p.fold_s, 1.0)
+            return tuck + (goal - tuck) * (u * u * (3.0 - 2.0 * u))
         if s == self.STAND:
             frac = p.fold_height + (1.0 - p.fold_height) * min(el / p.stand_s, 1.0)
             if el >= p.stand_s:

@@ -195,5 +195,24 @@ GAIT = TrotParams(
 CAUTION = CautionParams()
 
 # Self-righting (robots/quadruped/recovery.py) [EST]: settle 1 s, roll, fold, stand 1.5 s, up
-# to 4 tries; the real robot's get-up takes a few seconds too.
-RECOVERY = RecoveryParams()
+# to 4 tries; the real robot's get-up takes a few seconds too. The roll [EST] found by trying
+# poses from Spot lying on its back and on its sides (docs/design.md §4.5), one sequence for
+# both, 1 s a pose, each blended in over 0.5 s (stepped, the feet sank into the heightfield):
+# (1) every leg straight up, abducted towards the side to go down (the weight shift); (2) the
+# lower side's thighs swing over the body's back, knees fully bent; (3) those knees kick
+# straight, the feet striking the ground beyond the body's midline; (4) both sides' legs
+# straight over the back, abducted outward (the body stands on them upside down and topples
+# over the lower side onto its belly). Before the fold the legs tuck (1 s), so they swing
+# under the body close to the hips. Joint ranges as [BD-spec].
+_SHIFT = (1.0, 0.0, 0.25)
+RECOVERY = RecoveryParams(
+    side_phases=((_SHIFT, _SHIFT),
+                 ((1.0, 2.3, 2.6), _SHIFT),
+                 ((1.0, 2.3, 0.25), _SHIFT),
+                 ((-1.0, 2.3, 0.25), (1.0, 2.3, 0.25))),
+    back_s=0.0,  # the phases do the weight shift themselves
+    phase_s=1.0,
+    phase_blend=0.5,
+    roll_s=5.0,
+    fold_tuck_s=1.0,
+)
