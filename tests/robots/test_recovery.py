@@ -1,4 +1,5 @@
-"""Self-righting in physics: a knocked-down quadruped stands again; one on its back gives up."""
+"""Self-righting in physics: a knocked-down quadruped stands again, from its belly, its sides
+and its back; one whose legs are too weak gives up."""
 
 from __future__ import annotations
 
@@ -53,21 +54,30 @@ def test_knocked_flat_it_stands_again_and_walks(kind: str) -> None:
     assert not c.fallen
 
 
-def test_on_its_back_it_gives_up_after_its_tries() -> None:
+def _on_its_back(scene, h, z: float) -> None:
+    d = scene.data
+    d.qpos[h.qpos_adr + 2] = z
+    d.qpos[h.qpos_adr + 3 : h.qpos_adr + 7] = [0.0, 1.0, 0.0, 0.0]  # rolled 180° about x
+    mujoco.mj_forward(scene.model, d)
+
+
+def test_with_its_legs_too_weak_it_gives_up_on_its_back_after_its_tries() -> None:
+    """Spot on its back with every joint at a tenth of its torque (an actuator fault): the
+    legs cannot lift their own weight, let alone the body's, so every try fails and it says
+    so after ``max_tries``."""
+    from sim.faults import weaken_actuators
+
     scene, h = _scene("spot")
     c = h.controller
-    m, d = scene.model, scene.data
-    adr = h.qpos_adr
-    d.qpos[adr + 2] = 0.25
-    d.qpos[adr + 3 : adr + 7] = [0.0, 1.0, 0.0, 0.0]  # rolled 180° about x: on its back
-    mujoco.mj_forward(m, d)
+    assert len(weaken_actuators(scene.model, "spot/", "", 0.9)) == 12
+    _on_its_back(scene, h, 0.25)
     _run(scene, h, 1.0)
     assert c.fallen and c.recovering
-    _run(scene, h, 25.0)
-    # The legs cannot reach the ground from the back (abduction ±45°): it says so.
+    _run(scene, h, 40.0)
     assert c.gave_up and c.fallen and not c.recovering
     assert c._righting.tries == c._righting.params.max_tries
     assert c._righting.state == SelfRighting.FAILED
+    assert c.recoveries == 0
 
 
 def test_without_self_righting_it_holds_forever() -> None:
@@ -106,10 +116,7 @@ def test_lunar_gravity_stretches_the_gait_and_spot_walks() -> None:
 
 @pytest.mark.parametrize(("kind", "side"), [
     ("spot", 1.0),
-    pytest.param("spot", -1.0, marks=pytest.mark.xfail(
-        strict=True, reason="Spot shoved to its right is thrown ~3 m and lands on its back or "
-        "leaning ~57° on a side; neither the lever nor the swing-back rolls it from there, and "
-        "from its back its legs cannot reach the ground (docs/design.md §4.5)")),
+    ("spot", -1.0),
     ("anymal", 1.0),
     ("anymal", -1.0),
 ], ids=["spot-left", "spot-right", "anymal-left", "anymal-right"])
@@ -155,15 +162,17 @@ def test_pushed_over_onto_its_side_it_stands_again_within_20_s(kind: str, side: 
     assert d.xpos[h.base_body][2] > 0.8 * h.capabilities.stand_height  # flat ground at z = 0
 
 
-def test_anymal_on_its_back_rolls_onto_a_side_and_stands_within_20_s() -> None:
-    """Dropped on its back, ANYmal's legs swing to one side (their weight tips it off its
-    back) and its phased side roll brings it onto its belly; it stands again in physics."""
-    scene, h = _scene("anymal")
+@pytest.mark.parametrize(("kind", "z"), [("spot", 0.25), ("anymal", 0.3)])
+def test_on_its_back_it_rolls_over_and_stands_within_20_s(kind: str, z: float) -> None:
+    """Dropped on its back, it rolls over onto its belly and stands again in physics:
+    ANYmal's legs swing to one side (their weight tips it off its back) and its phased side
+    roll brings it onto its belly; Spot's phased roll (weight shift, the lower side's knees
+    kick, then it stands on its legs upside down and topples over) takes it from its back
+    over a side onto its belly."""
+    scene, h = _scene(kind)
     c = h.controller
-    m, d = scene.model, scene.data
-    d.qpos[h.qpos_adr + 2] = 0.3
-    d.qpos[h.qpos_adr + 3 : h.qpos_adr + 7] = [0.0, 1.0, 0.0, 0.0]  # rolled 180° about x
-    mujoco.mj_forward(m, d)
+    d = scene.data
+    _on_its_back(scene, h, z)
     _run(scene, h, 0.5)
     assert c.fallen and c.recovering
     down_at = d.time
