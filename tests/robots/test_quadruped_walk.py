@@ -137,17 +137,19 @@ def test_fall_is_reported() -> None:
     _run(model, data, ctrls, {}, 0.05)
     assert ctrls["spot"].fallen
     assert not ctrls["anymal"].fallen
-    # Fallen, it stops the gait and holds its joints where they were while it settles,
-    # goal or not (the self-righting starts after that): the targets stay put while
-    # ANYmal keeps walking.
+    # Fallen, it stops the gait: while it settles, goal or not, its joint targets are the
+    # self-righting's (Spot's phased roll starts from the legs in the standing pose: they
+    # go there within half the settle), while ANYmal keeps walking.
+    from robots.spot.constants import DIMS as SPOT
+
     c = ctrls["spot"]
     acts = [a for a in range(model.nu) if model.actuator(a).name.startswith("spot/")]
-    hold = data.ctrl[acts].copy()
     _run(model, data, ctrls, {"spot": (1.0, 0.0, 0.5), "anymal": (0.5, 0.0, 0.0)}, 0.9)
-    np.testing.assert_array_equal(data.ctrl[acts], hold)
-    assert c.fallen
+    stand = SPOT.stand_angles().T.ravel()
+    np.testing.assert_allclose(data.ctrl[acts], stand, atol=1e-9)
+    assert c.fallen and c.recovering
     jq = model.jnt_qposadr[model.actuator_trnid[acts, 0]]
-    assert np.abs(data.qpos[jq] - hold).max() < 0.6  # the legs stay near their hold
+    assert np.abs(data.qpos[jq] - stand).max() < 0.6  # the legs follow their targets
 
 
 def test_walks_over_steps_with_terrain_heights() -> None:
