@@ -18,6 +18,13 @@ the body tips over its lower belly edge onto the belly. Every second try tucks t
 legs instead (knees fully bent). The joint angles take their signs from the standing pose,
 so legs with mirrored hind joints (ANYmal) make the same move. Swings that rock a body lying
 still on its side (the earlier "pump") did not roll it over.
+
+Phased rolls (``RecoveryParams.side_phases``) replace those moves with a sequence of poses per
+leg group: ANYmal's from a side, Spot's from its back and its sides alike (the lower side's
+knees kick the body up, then it stands on its legs upside down and topples onto its belly),
+each pose blended in (``phase_blend``) so the feet do not strike into the heightfield, and
+the legs tucked before the fold (``fold_tuck_s``) so they swing under the body close to the
+hips (docs/design.md §4.5).
 """
 
 from __future__ import annotations
@@ -242,12 +249,13 @@ class SelfRighting:
         blended in over ``phase_blend`` from the one before)."""
         p = self.params
         phases = p.side_phases or ()
-        k = min(int((t - self._side_t0) / p.phase_s), len(phases) - 1)
+        el = t - (self._side_t0 if self._side_t0 is not None else t)
+        k = min(int(el / p.phase_s), len(phases) - 1)
         goal = self._group_pose(self._side, *phases[k])
         if p.phase_blend <= 0.0:
             return goal
         prev = self._from if k == 0 else self._group_pose(self._side, *phases[k - 1])
-        u = min(max((t - self._side_t0 - k * p.phase_s) / p.phase_blend, 0.0), 1.0)
+        u = min(max((el - k * p.phase_s) / p.phase_blend, 0.0), 1.0)
         return prev + (goal - prev) * (u * u * (3.0 - 2.0 * u))
 
     def _fold_tuck(self, u: float) -> np.ndarray:
