@@ -213,6 +213,8 @@ RECOVERY = RecoveryParams(
     back_s=0.0,  # the phases do the weight shift themselves
     phase_s=1.0,
     phase_blend=0.5,
-    roll_s=5.0,
+    # [EST] 4.5 s: the fourth pose held 1.5 s; a missed roll and a settle (5.5 s) fit twice
+    # before a third try's roll, fold and stand (8.5 s) within 20 s. 5 s: 17 of 24 shoves, 4.5 s: 18.
+    roll_s=4.5,
     fold_tuck_s=1.0,
 )
