@@ -203,7 +203,8 @@ CAUTION = CautionParams()
 # straight, the feet striking the ground beyond the body's midline; (4) both sides' legs
 # straight over the back, abducted outward (the body stands on them upside down and topples
 # over the lower side onto its belly). Before the fold the legs tuck (1 s), so they swing
-# under the body close to the hips. Joint ranges as [BD-spec].
+# under the body close to the hips. Joint ranges as [BD-spec]. The fall reflex (tuck_s) stays
+# off: on held-out shoves it did no better (docs/design.md §4.5).
 _SHIFT = (1.0, 0.0, 0.25)
 RECOVERY = RecoveryParams(
     side_phases=((_SHIFT, _SHIFT),
@@ -214,7 +215,8 @@ RECOVERY = RecoveryParams(
     phase_s=1.0,
     phase_blend=0.5,
     # [EST] 4.5 s: the fourth pose held 1.5 s; a missed roll and a settle (5.5 s) fit twice
-    # before a third try's roll, fold and stand (8.5 s) within 20 s. 5 s: 17 of 24 shoves, 4.5 s: 18.
+    # before a third try's roll, fold and stand (8.5 s) within 20 s (5 s: 17 of 24 shoves up
+    # within 20 s, 4.5 s: 18).
     roll_s=4.5,
     fold_tuck_s=1.0,
 )
