@@ -186,3 +186,49 @@ def test_on_its_back_it_rolls_over_and_stands_within_20_s(kind: str, z: float) -
     rot = d.xmat[h.base_body].reshape(3, 3)
     assert rot[2, 2] > math.cos(math.radians(20.0))
     assert d.xpos[h.base_body][2] > 0.8 * h.capabilities.stand_height
+
+
+def _shoved_up_within_20_s(kind: str, side: float, force: float, torque: float,
+                           yaw: float) -> bool:
+    """Shove the standing robot, heading ``yaw``, sideways (``side`` +1: to its left) with
+    ``force`` N plus ``torque`` N·m of roll for 0.25 s: whether it is up again within 20 s
+    of the fall."""
+    scene = build_scene(make_world("flat", 0), [Placement(kind, kind, 0.0, 0.0, yaw)])
+    h = scene.robots[0]
+    c = h.controller
+    d = scene.data
+    _run(scene, h, 1.0)
+    t0 = d.time
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    runner = Runner(scene)
+
+    def tick(t: float) -> None:
+        c.set_goal(0.0, 0.0, 0.0)
+        f = np.zeros(6)
+        if t0 <= t < t0 + 0.25:
+            f[:3] = (-sy * force * side, cy * force * side, 0.0)
+            f[3:] = (-torque * side * cy, -torque * side * sy, 0.0)
+        d.xfrc_applied[h.base_body] = f
+
+    runner.every("push", runner.control_dt, tick)
+    down_at = None
+    while d.time < t0 + 22.0:
+        runner.run(0.05)
+        if down_at is None and c.fallen:
+            down_at = d.time
+        if down_at is not None and not c.fallen:
+            return d.time - down_at <= 20.0
+    return False
+
+
+@pytest.mark.slow
+def test_spot_shoved_over_24_ways_stands_again_in_most() -> None:
+    """Spot shoved over 24 ways (720/900/1080 N sideways plus 160/200/240 N·m of roll for
+    0.25 s, both directions, headings 0, 0.5, 1 and 1.5 rad) is up again within 20 s in 18
+    (the swing-back and lever moves it had before its phased roll: 8); the misses land with
+    their feet wedged in the heightfield (docs/design.md §4.5)."""
+    ups = sum(_shoved_up_within_20_s("spot", side, force, torque, yaw)
+              for side in (1.0, -1.0)
+              for force, torque in ((720.0, 160.0), (900.0, 200.0), (1080.0, 240.0))
+              for yaw in (0.0, 0.5, 1.0, 1.5))
+    assert ups >= 16, f"up again in {ups} of 24"
