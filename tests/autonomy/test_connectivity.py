@@ -274,10 +274,9 @@ def test_no_comm_point_in_a_doorway_while_another_place_is_good() -> None:
     assert m.nearest_good(12.0, 1.5, 0.3, keep_clear=np.array([[0.0, 0.0, 9.0, 4.0]])) is not None
 
 
-def test_a_trip_whose_comm_point_another_robot_stands_on_goes_elsewhere() -> None:
-    # The drain of ENRICH seed 1: two robots that had delivered stood at the comm points by
-    # the entry doorway, and the third, sent to a point 0.75 m from them, was stuck behind
-    # them until the drain ended. Seeing a robot stand on its point, it takes another.
+def _urgent_in_the_dead_zone():
+    """An agent at (15, 10) with no link, an urgent message waiting, its map good west of
+    x = 5 and dead along y = 10.5 east of it."""
     net = SimNetwork(np.random.default_rng(0), LinkParams(latency_s=0.0, bandwidth_Bps=1e6),
                      LinkParams(latency_s=0.0, bandwidth_Bps=1e6))
     net.add_node("mc", (1.0, 10.0))
@@ -287,12 +286,19 @@ def test_a_trip_whose_comm_point_another_robot_stands_on_goes_elsewhere() -> Non
             a.comms.observe(ix + 0.5, iy + 0.5, 0.9)
     for ix in range(5, 20):
         a.comms.observe(ix + 0.5, 10.5, 0.0)
-    obs0 = Observation(0.0, 15.0, 10.0, 0.0, scan_points=_flat_scan(),
-                       sensor_origin=np.array([15.0, 10.0, 0.5]), link=0.0)
-    a.perceive(obs0)
+    a.perceive(Observation(0.0, 15.0, 10.0, 0.0, scan_points=_flat_scan(),
+                           sensor_origin=np.array([15.0, 10.0, 0.5]), link=0.0))
     a.share.refresh_local()
     a.send_to_mc("result", b"r", 0.0)
     a.comms.outbox.waiting[0].urgent = True
+    return a
+
+
+def test_a_trip_whose_comm_point_another_robot_stands_on_goes_elsewhere() -> None:
+    # The drain of ENRICH seed 1: two robots that had delivered stood at the comm points by
+    # the entry doorway, and the third, sent to a point 0.75 m from them, was stuck behind
+    # them until the drain ended. Seeing a robot stand on its point, it takes another.
+    a = _urgent_in_the_dead_zone()
     a.decide(Observation(0.5, 15.0, 10.0, 0.0, link=0.0, tracks=np.zeros((0, 4))))
     trip = [t for t in a.node.db.tasks if t.kind == "return_to_comm" and t.stage.name == "LIVE"]
     assert len(trip) == 1
@@ -314,20 +320,7 @@ def test_a_trip_given_up_on_the_way_is_replaced_at_once() -> None:
     # ENRICH seed 4: robots stuck on their way out of the vault gave their trips up; the
     # given-up point is avoided for 180 s, and the reserved trip, kept LIVE, stopped the
     # robot from making another: Spot stood idle in the dead zone 180 s with 5 messages.
-    net = SimNetwork(np.random.default_rng(0), LinkParams(latency_s=0.0, bandwidth_Bps=1e6),
-                     LinkParams(latency_s=0.0, bandwidth_Bps=1e6))
-    net.add_node("mc", (1.0, 10.0))
-    a = _agent(net)
-    for ix in range(5):
-        for iy in range(20):
-            a.comms.observe(ix + 0.5, iy + 0.5, 0.9)
-    for ix in range(5, 20):
-        a.comms.observe(ix + 0.5, 10.5, 0.0)
-    a.perceive(Observation(0.0, 15.0, 10.0, 0.0, scan_points=_flat_scan(),
-                           sensor_origin=np.array([15.0, 10.0, 0.5]), link=0.0))
-    a.share.refresh_local()
-    a.send_to_mc("result", b"r", 0.0)
-    a.comms.outbox.waiting[0].urgent = True
+    a = _urgent_in_the_dead_zone()
     a.decide(Observation(0.5, 15.0, 10.0, 0.0, link=0.0))
     a.decide(Observation(0.75, 15.0, 10.0, 0.0, link=0.0))
     assert a.execution is not None and a.execution.task.kind == "return_to_comm"
