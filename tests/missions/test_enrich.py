@@ -106,3 +106,23 @@ def test_the_enrich_floor_is_one_connected_region() -> None:
     mask = np.asarray(floor.values) >= 0.5
     _lab, n = ndimage.label(mask)
     assert n == 1
+
+
+@pytest.mark.slow
+def test_enrich_seed_4_meets_the_issue_floors(tmp_path) -> None:
+    """The whole mission (720 s and the drain) on the seed of the last faults: Spot tipped
+    over standing idle (a creeping stance, now re-planted), and a given-up trip back to
+    coverage kept ANYmal's messages in the vault past the drain (now replaced at once)."""
+    s = run_scenario(load_scenario("enrich", ["seed=4"]),
+                     RunOptions(record=False, out_dir=tmp_path))
+    assert {k: r["falls"] for k, r in s["robots"].items()} == {"spot": 0, "anymal": 0, "husky": 0}
+    fx = s["fixtures"]
+    assert fx["verified_by_robots"] == fx["fixtures"] == 4
+    assert all(v["joint_done"] is not False for v in fx["by_fixture"].values())
+    dz = s["dead_zones"]
+    assert dz["lost"] == 0 and dz["queued_at_end"] == 0 and dz["undelivered_at_end"] == 0
+    assert dz["received_made_without_link"] == dz["made_without_link"] > 0
+    assert all(src["error_m"] <= 1.0 for src in s["radiation"]["sources"])
+    assert s["floor"]["floor_mapped_fraction"] >= 0.99
+    rel = s["reliability"]
+    assert (rel["lost"], rel["unexpected"], rel["regressed"], rel["double_owned"]) == (0, 0, 0, 0)
