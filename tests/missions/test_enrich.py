@@ -46,8 +46,9 @@ def short_run(tmp_path_factory) -> dict:
 def test_a_short_enrich_run_maps_counts_and_keeps_every_message(short_run) -> None:
     s = short_run
     assert s["floor"]["floor_mapped_fraction"] > 0.2
-    # Falls are not asserted: on seed 1 Spot falls from contact with another robot in the
-    # crowded entry hall (the navigator's avoidance in narrow rooms; docs/design.md §3.13).
+    # Seed 1's Spot once fell here from contact with another robot in the crowded entry
+    # hall; the navigator's close-quarters rules (docs/design.md §2.1) keep it up now.
+    assert all(r["falls"] == 0 for r in s["robots"].values())
     rad = s["radiation"]
     assert rad["visited_cells"] > 0 and rad["batches"] > 0
     assert all(v["dose_usv"] > 0 for v in rad["robots"].values())
