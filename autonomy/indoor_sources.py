@@ -53,23 +53,19 @@ class ReturnToCommSource(TaskSource):
                 ctx.cancel_task(t.id)
             return
         x, y = ctx.position()
-        if mine and not comms.link_ok and not np.isfinite(
-                ctx.path_distances((x, y), np.array([[mine[0].x, mine[0].y]]))[0]):
-            # The robot gave its trip up (stuck on the way: the point is avoided for a
-            # while, §3.12) or its map no longer reaches the point: another point, now. Kept,
-            # the reserved trip blocked a new one while nobody could take it, and the robot
-            # stood idle in the dead zone with its messages (ENRICH seed 4: Spot 180 s, and
-            # ANYmal's 5 messages still queued when the drain ended).
-            for t in mine:
-                ctx.cancel_task(t.id)
-            mine = []
         tracked = ctx.tracked_robots()
         standing = [(float(r[0]), float(r[1])) for r in tracked
                     if math.hypot(r[2], r[3]) < STANDING_MPS]
-        if mine and not comms.link_ok and any(
-                math.hypot(mine[0].x - sx, mine[0].y - sy) < STANDING_ROBOT_M for sx, sy in standing):
-            # Someone stands on the point: the trip goes to another (the point is avoided
-            # below while the robot is still seen there).
+        if mine and not comms.link_ok and (
+                not np.isfinite(ctx.path_distances((x, y), np.array([[mine[0].x, mine[0].y]]))[0])
+                or any(math.hypot(mine[0].x - sx, mine[0].y - sy) < STANDING_ROBOT_M
+                       for sx, sy in standing)):
+            # The trip goes to another point, now: the robot gave it up (stuck on the way:
+            # the point is avoided for a while, §3.12) or its map no longer reaches it, or
+            # someone stands on the point (avoided below while still seen there). Kept, a
+            # given-up trip blocked a new one while nobody could take it, and the robot stood
+            # idle in the dead zone with its messages (ENRICH seed 4: Spot 180 s, and
+            # ANYmal's 5 messages still queued when the drain ended).
             for t in mine:
                 ctx.cancel_task(t.id)
             mine = []

@@ -44,6 +44,12 @@ _SIDE = np.array([1.0, -1.0, 1.0, -1.0])
 Pose3 = tuple[float, float, float]
 
 
+def _ease(a: np.ndarray, b: np.ndarray, u: float) -> np.ndarray:
+    """From ``a`` to ``b`` along a smoothstep (zero rate at both ends), u in [0, 1] (clamped)."""
+    u = min(max(u, 0.0), 1.0)
+    return a + (b - a) * (u * u * (3.0 - 2.0 * u))
+
+
 @dataclass(frozen=True)
 class RecoveryParams:
     """Timing and poses of the self-righting moves.
@@ -255,8 +261,7 @@ class SelfRighting:
         if p.phase_blend <= 0.0:
             return goal
         prev = self._from if k == 0 else self._group_pose(self._side, *phases[k - 1])
-        u = min(max((el - k * p.phase_s) / p.phase_blend, 0.0), 1.0)
-        return prev + (goal - prev) * (u * u * (3.0 - 2.0 * u))
+        return _ease(prev, goal, (el - k * p.phase_s) / p.phase_blend)
 
     def _fold_tuck(self, u: float) -> np.ndarray:
         """The fold's tuck at ``u`` in [0, 1] (``fold_tuck_s``): over the first half the
@@ -267,10 +272,8 @@ class SelfRighting:
         bent[0] = 0.0
         bent[2] = self._tuck_kfe
         if u < 0.5:
-            v = 2.0 * u
-            return self._from + (bent - self._from) * (v * v * (3.0 - 2.0 * v))
-        v = 2.0 * u - 1.0
-        return bent + (self._tuck - bent) * (v * v * (3.0 - 2.0 * v))
+            return _ease(self._from, bent, 2.0 * u)
+        return _ease(bent, self._tuck, 2.0 * u - 1.0)
 
     def _back_pose(self, lower: float) -> np.ndarray:
         """On the back: every leg straight and abducted to its limit towards the side that
@@ -356,9 +359,7 @@ class SelfRighting:
             goal = self._pose(p.fold_height, p.fold_spread)
             if tk <= 0.0:
                 return self._blend(goal, el / p.fold_s)
-            tuck = self._tuck
-            u = min((el - tk) / p.fold_s, 1.0)
-            return tuck + (goal - tuck) * (u * u * (3.0 - 2.0 * u))
+            return _ease(self._tuck, goal, (el - tk) / p.fold_s)
         if s == self.STAND:
             frac = p.fold_height + (1.0 - p.fold_height) * min(el / p.stand_s, 1.0)
             if el >= p.stand_s:
@@ -385,6 +386,4 @@ class SelfRighting:
 
     def _blend(self, goal: np.ndarray, u: float) -> np.ndarray:
         """From the pose at the state's start towards ``goal``, smoothly over u in [0, 1]."""
-        u = min(max(u, 0.0), 1.0)
-        w = u * u * (3.0 - 2.0 * u)
-        return self._from + (goal - self._from) * w
+        return _ease(self._from, goal, u)

@@ -242,6 +242,14 @@ class TrotParams:
     restance_every_s: float = 3.0
 
 
+def _tilt_off(roll_d: float, pitch_d: float, r20: float, r21: float, r22: float) -> float:
+    """How far the body (rotation matrix entries r20, r21, r22) is off the roll and pitch
+    ``roll_d``, ``pitch_d`` (rad): the larger of the two errors, rad."""
+    roll = math.atan2(r21, r22)
+    pitch = math.asin(min(max(-r20, -1.0), 1.0))
+    return max(abs(roll - roll_d), abs(pitch - pitch_d))
+
+
 def adapt_to_gravity(params: TrotParams, g: float) -> TrotParams:
     """The gait for gravity ``g`` (m/s²): dynamically similar to the Earth gait.
 
@@ -515,9 +523,7 @@ class TrotController:
         p = self.params
         if t - self._stood_at < 1.0:
             return
-        roll_a = math.atan2(r21, r22)
-        pitch_a = -math.asin(min(max(r20, -1.0), 1.0))
-        err = max(abs(roll_a - roll), abs(pitch_a - pitch))
+        err = _tilt_off(roll, pitch, r20, r21, r22)
         if self._stand_err is None:
             self._stand_err = err
             return
@@ -611,9 +617,7 @@ class TrotController:
         """Feed this tick's own sensing to the cautious slowdown: IMU rate, tilt off the
         wanted attitude, stance-foot slip, and contact surprises."""
         cp = caution.params
-        roll = math.atan2(r21, r22)
-        pitch = math.asin(min(max(-r20, -1.0), 1.0))
-        tilt = max(abs(roll - roll_d), abs(pitch - pitch_d))
+        tilt = _tilt_off(roll_d, pitch_d, r20, r21, r22)
         rate = max(abs(wx), abs(wy))
         # Slip: how far a foot has slid since it was planted (in stance and loaded), from
         # 0.03 s after that, so the touchdown's own motion does not count (an offset from
@@ -1098,7 +1102,7 @@ class TrotController:
             follow += u * (p.steep_attitude - follow)
         pitch = -follow * math.atan(slope_f)
         roll = follow * math.atan(slope_l)
-        if not moving and t >= self._restance_ok:
+        if not moving and t >= self._restance_ok and p.restance_tilt_deg < 90.0:
             self._check_stance(t, roll, pitch, r20, r21, r22, period)
         if caution is not None:
             self._sense_caution(caution, t, roll, pitch, r20, r21, r22, wx, wy, feet, touch_bits,

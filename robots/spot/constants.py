@@ -188,9 +188,9 @@ GAIT = TrotParams(
     # Moon-weight body bounced off its stance feet and fell within 5-11 s.
     low_gravity_stiffness=0.75,
     # Standing still, 4° off the desired attitude and 2° more than when the stance settled
-    # re-plants the feet (one cycle in place) [EST] traced: ENRICH seed 4, Spot with its arm idle 115 s crept from -3° to -11° of
-    # roll and tipped over (TrotParams.restance_tilt_deg). ANYmal keeps it off: it does not
-    # stand still long (its idle stance steps every few seconds).
+    # re-plants the feet (one cycle in place) [EST] traced: ENRICH seed 4, Spot with its arm
+    # idle 115 s crept from -3° to -11° of roll and tipped over (TrotParams.restance_tilt_deg).
+    # ANYmal keeps it off: its idle stance steps every few seconds anyway.
     restance_tilt_deg=4.0,
 )
 

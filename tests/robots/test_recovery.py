@@ -124,35 +124,9 @@ def test_pushed_over_onto_its_side_it_stands_again_within_20_s(kind: str, side: 
     """A shove at the body's side rolls the standing robot onto its side (the push is real
     physics, applied as an external force); it rolls to its belly and stands again. ``side``
     +1 shoves it towards its left (+y), -1 towards its right."""
-    scene, h = _scene(kind)
+    scene, h, down_at, up_at, tilted = _shove(kind, side, 900.0, 200.0, 0.0)
     c = h.controller
     d = scene.data
-    _run(scene, h, 1.0)
-    # 0.25 s of a sideways shove plus a roll torque about the body's long axis.
-    t0 = d.time
-    runner = Runner(scene)
-
-    def tick(t: float) -> None:
-        c.set_goal(0.0, 0.0, 0.0)
-        f = np.zeros(6)
-        if t0 <= t < t0 + 0.25:
-            f[:3] = (0.0, 900.0 * side, 0.0)
-            f[3:] = (-200.0 * side, 0.0, 0.0)
-        d.xfrc_applied[h.base_body] = f
-
-    runner.every("push", runner.control_dt, tick)
-    down_at = None
-    up_at = None
-    tilted = 0.0
-    while d.time < t0 + 22.0:
-        runner.run(0.05)
-        rot = d.xmat[h.base_body].reshape(3, 3)
-        tilted = max(tilted, math.degrees(math.acos(min(1.0, rot[2, 2]))))
-        if down_at is None and c.fallen:
-            down_at = d.time
-        if down_at is not None and up_at is None and not c.fallen:
-            up_at = d.time
-    d.xfrc_applied[h.base_body] = 0.0
     assert down_at is not None and tilted > 70.0, "the push did not knock it onto its side"
     assert c.falls == 1
     assert up_at is not None and up_at - down_at <= 20.0, f"still down {d.time - down_at:.1f} s after the push"
@@ -188,11 +162,15 @@ def test_on_its_back_it_rolls_over_and_stands_within_20_s(kind: str, z: float) -
     assert d.xpos[h.base_body][2] > 0.8 * h.capabilities.stand_height
 
 
-def _shoved_up_within_20_s(kind: str, side: float, force: float, torque: float,
-                           yaw: float) -> bool:
-    """Shove the standing robot, heading ``yaw``, sideways (``side`` +1: to its left) with
-    ``force`` N plus ``torque`` N·m of roll for 0.25 s: whether it is up again within 20 s
-    of the fall."""
+def _shove(kind: str, side: float, force: float, torque: float, yaw: float):
+    """Shove the robot, standing 1 s at heading ``yaw``, sideways (``side`` +1: to its left)
+    with ``force`` N plus ``torque`` N·m of roll about its long axis for 0.25 s (real
+    physics, an external force), then run 22 s.
+
+    Returns:
+        The scene, the robot, when it fell and when it was up again (None: never), and its
+        largest tilt, deg.
+    """
     scene = build_scene(make_world("flat", 0), [Placement(kind, kind, 0.0, 0.0, yaw)])
     h = scene.robots[0]
     c = h.controller
@@ -211,14 +189,18 @@ def _shoved_up_within_20_s(kind: str, side: float, force: float, torque: float,
         d.xfrc_applied[h.base_body] = f
 
     runner.every("push", runner.control_dt, tick)
-    down_at = None
+    down_at = up_at = None
+    tilted = 0.0
     while d.time < t0 + 22.0:
         runner.run(0.05)
+        rot = d.xmat[h.base_body].reshape(3, 3)
+        tilted = max(tilted, math.degrees(math.acos(min(1.0, rot[2, 2]))))
         if down_at is None and c.fallen:
             down_at = d.time
-        if down_at is not None and not c.fallen:
-            return d.time - down_at <= 20.0
-    return False
+        if down_at is not None and up_at is None and not c.fallen:
+            up_at = d.time
+    d.xfrc_applied[h.base_body] = 0.0
+    return scene, h, down_at, up_at, tilted
 
 
 @pytest.mark.slow
@@ -227,7 +209,11 @@ def test_spot_shoved_over_24_ways_stands_again_in_most() -> None:
     0.25 s, both directions, headings 0, 0.5, 1 and 1.5 rad) is up again within 20 s in 18
     (the swing-back and lever moves it had before its phased roll: 8); the misses land with
     their feet wedged in the heightfield (docs/design.md §4.5)."""
-    ups = sum(_shoved_up_within_20_s("spot", side, force, torque, yaw)
+    def up_within_20_s(side: float, force: float, torque: float, yaw: float) -> bool:
+        _scene_, _h, down_at, up_at, _tilt = _shove("spot", side, force, torque, yaw)
+        return down_at is not None and up_at is not None and up_at - down_at <= 20.0
+
+    ups = sum(up_within_20_s(side, force, torque, yaw)
               for side in (1.0, -1.0)
               for force, torque in ((720.0, 160.0), (900.0, 200.0), (1080.0, 240.0))
               for yaw in (0.0, 0.5, 1.0, 1.5))
